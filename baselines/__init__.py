@@ -1,0 +1,1 @@
+"""The paper's analytic controller (IR localisation + PID alignment + stem-length control)."""

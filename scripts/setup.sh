@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# One-step set-up on a fresh machine: a virtual environment in .venv with
+# berry_env and everything the demo, training and tests need.
+#
+# torch: the CPU wheel is installed first (TORCH_SPEC, default torch==2.13.0),
+# so the "torch" requirement of the [train] extra is already met and pip does
+# not fetch a multi-GB CUDA build.  A GPU user sets, e.g.,
+#   TORCH_SPEC="torch" TORCH_INDEX_URL=https://download.pytorch.org/whl/cu124 bash scripts/setup.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PYTHON="${PYTHON:-python3}"
+VENV="${VENV:-.venv}"
+TORCH_SPEC="${TORCH_SPEC:-torch==2.13.0}"
+if [ ! -x "$VENV/bin/python" ]; then
+    "$PYTHON" -m venv "$VENV"
+fi
+PIP=("$VENV/bin/python" -m pip --disable-pip-version-check -q)
+if ! "$VENV/bin/python" -c "import torch" 2>/dev/null; then
+    if [ -n "${TORCH_INDEX_URL:-}" ]; then
+        "${PIP[@]}" install "$TORCH_SPEC" --index-url "$TORCH_INDEX_URL"
+    else
+        "${PIP[@]}" install "$TORCH_SPEC"
+    fi
+fi
+"${PIP[@]}" install -e ".[train,test,render]"
