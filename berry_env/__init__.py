@@ -1,1 +1,38 @@
-"""berry_env"""
+"""berry_env: Gymnasium environments of the cable-driven strawberry gripper of
+Xiong, From & Isler (ICRA 2018), on PyBullet.
+
+Importing the package registers the environment ids in ``ENV_IDS``::
+
+    import gymnasium as gym
+    import berry_env
+    env = gym.make("berry_env/PickDense-v0")
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+__version__ = "0.1.0"
+
+MAX_EPISODE_STEPS = 300
+"""Env steps of 50 ms in an episode: 15 s of sim time."""
+
+_PICK_SCENES = {
+    "PickIsolated": "pick_isolated",
+    "PickCluster": "pick_cluster",
+    "PickDense": "pick_dense",
+}
+
+ENV_IDS: tuple[str, ...] = tuple(f"berry_env/{name}-v0" for name in _PICK_SCENES)
+
+for _name, _scene in _PICK_SCENES.items():
+    _id = f"berry_env/{_name}-v0"
+    if _id not in gym.registry:
+        gym.register(
+            id=_id,
+            entry_point="berry_env.envs.pick_env:BerryPickEnv",
+            max_episode_steps=MAX_EPISODE_STEPS,
+            kwargs={"scene": _scene},
+        )
+
+__all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "__version__"]

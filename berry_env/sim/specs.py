@@ -1,0 +1,171 @@
+"""Constants of the simulated world that are not part of the gripper's geometry (SI units).
+
+One home for each: the servo, the arm mount, the simulation's time step, the
+materials of berries, stems and leaves, and the damage thresholds.  Every
+value says where it comes from (paper, datasheet, or "ours, because ...").
+Scenario *ranges* (berry sizes, cluster sizes, sunlight, ...) live in the
+YAML files under ``configs/scenes``; these are the fixed physical constants.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from berry_env.units import deg, mm
+
+
+def _check_positive(obj, names) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{type(obj).__name__}.{name} must be a finite number > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SimSpec:
+    """Time stepping of the physics."""
+
+    timestep: float = 1.0 / 120.0
+    """[s] Bullet's physics step.  Ours: half Bullet's default rate; the stiffest
+    parts (10 g fingers, 0.2 g peduncle links with the inertia floor below, the
+    berries' pivots) stay stable at it (``benchmarks/env_speed.py`` reports the
+    fastest berry under random actions), and it doubles the steps per second."""
+
+    substeps: int = 6
+    """[-] physics steps per env step: 6 x 1/120 s = 50 ms, the IR sampling period
+    of the paper (Sec. IV-A), so one env step is one IR sample."""
+
+    solver_iterations: int = 10
+    """[-] Bullet's constraint-solver iterations.  Ours: Bullet's default of 50 costs
+    more time for no change we could see in the berries' swing."""
+
+    def __post_init__(self) -> None:
+        _check_positive(self, ("timestep", "substeps", "solver_iterations"))
+
+    @property
+    def control_period(self) -> float:
+        """[s] one env step."""
+        return self.timestep * self.substeps
+
+
+@dataclass(frozen=True)
+class ServoSpec:
+    """The one servo that drives fingers (phi > 0) and cutter (phi < 0)."""
+
+    max_speed: float = deg(60.0) / 0.20
+    """[rad/s] no-load speed.  Ours: 0.20 s/60 deg, a standard-size hobby servo
+    (e.g. MG996R: 0.17-0.19 s/60 deg on its datasheet); the paper does not name it."""
+
+    opening_torque: float = 0.6
+    """[N m] torque at the finger joint while the cable opens it.  Ours: a fraction
+    of the servo's ~1 N m stall torque through the cable."""
+
+    closing_torque: float = 0.05
+    """[N m] torque of the torsion springs that close a finger (paper, Sec. II: fingers
+    close by torsion springs).  Ours: soft enough that a closing finger resting
+    on a berry presses it with ~1 N at 50 mm, under the bruise threshold."""
+
+    def __post_init__(self) -> None:
+        _check_positive(self, ("max_speed", "opening_torque", "closing_torque"))
+
+
+@dataclass(frozen=True)
+class MountSpec:
+    """The arm, abstracted as a mount moved in Cartesian space."""
+
+    search_speed: float = 0.10
+    """[m/s] the mount speed at action +-1 in the Pick envs (slow search, alignment
+    and swallowing).  Ours: the paper lifts "slowly" while the IR sensors search."""
+
+    travel_speed: float = 0.50
+    """[m/s] fast travel between berries (Harvest).  Ours: well inside the 2.1 m/s
+    of the paper's Mitsubishi RV-2AJ arm."""
+
+    max_acceleration: float = 1.0
+    """[m/s^2] per axis.  Ours: a gentle arm; reaches search speed in 0.1 s."""
+
+    max_force: float = 200.0
+    """[N] force the mount's joints may use to follow the commanded velocity (the
+    arm is far stronger than anything in the canopy)."""
+
+    mass: float = 0.45
+    """[kg] moving mass of the gripper body.  Ours: a 3D-printed 110 x 130 x 178 mm
+    device with two servos."""
+
+    def __post_init__(self) -> None:
+        _check_positive(self, ("search_speed", "travel_speed", "max_acceleration", "max_force", "mass"))
+
+
+@dataclass(frozen=True)
+class MaterialSpec:
+    """Masses and contact properties of what hangs from the plant."""
+
+    berry_density: float = 960.0
+    """[kg/m^3] strawberry flesh.  Published values are 0.9-1.0 g/cm^3 (ripe fruit
+    floats just below water's density); ours is the middle."""
+
+    stem_density: float = 600.0
+    """[kg/m^3] peduncle tissue (fibrous, air-filled).  Ours; the stem's mass is
+    under 0.3 g either way."""
+
+    min_link_inertia: float = 1e-7
+    """[kg m^2] floor on every principal inertia of small links.  Ours: a 1 g link
+    needs it to stay stable at 240 Hz (measured, see issue 3)."""
+
+    leaf_mass: float = 0.003
+    """[kg] a trifoliate leaflet.  Ours: ~3 g for a 60 mm leaflet."""
+
+    leaf_thickness: float = mm(1.0)
+    """[m] leaf blade thickness (collision).  Ours."""
+
+    leaf_holding_force: float = 0.15
+    """[N] largest force the petiole holds a leaf in place with (a fixed constraint
+    with this maxForce): above it the leaf yields and swings back later.  Ours:
+    five times the leaf's weight, so it stays put on its own but gives way to a
+    finger."""
+
+    stem_damping: float = 0.05
+    """[-] Bullet angular damping of hanging berries: the peduncle's internal
+    friction.  Ours: a pushed berry swings back within a few seconds."""
+
+    friction: float = 0.6
+    """[-] Coulomb friction of berry skin on PLA and on leaves.  Ours."""
+
+    def __post_init__(self) -> None:
+        _check_positive(
+            self,
+            ("berry_density", "stem_density", "min_link_inertia", "leaf_mass", "leaf_thickness",
+             "leaf_holding_force", "stem_damping", "friction"),
+        )
+
+
+@dataclass(frozen=True)
+class DamageSpec:
+    """When a berry counts as damaged (overridable from the scene config)."""
+
+    bruise_force: float = 2.5
+    """[N] total normal force from gripper parts above which a berry is bruised.
+    Ours: ripe strawberries show skin damage from static loads of a few newtons
+    (flesh firmness of ripe fruit is of order 2-5 N in puncture tests), and soft-
+    fruit grippers are force-limited to about that; no measurement for this
+    variety exists in the paper."""
+
+    drop_height: float = 0.20
+    """[m] a free fall from higher than this onto a hard surface (the ground or the
+    punnet's bottom) bruises.  Ours: drop tests on strawberries show bruising from
+    a few tens of cm onto hard surfaces; the container's sponge and inclined board
+    (paper, Sec. II) make falls into the container harmless."""
+
+    def __post_init__(self) -> None:
+        _check_positive(self, ("bruise_force", "drop_height"))
+
+
+def spec_from_dict(cls, values: dict | None, where: str):
+    """Build a spec dataclass from a dict, naming any unknown key and the valid ones."""
+    values = dict(values or {})
+    valid = [f.name for f in fields(cls)]
+    unknown = sorted(set(values) - set(valid))
+    if unknown:
+        raise ValueError(f"unknown key(s) {unknown} in {where}; valid keys: {valid}")
+    return cls(**values)

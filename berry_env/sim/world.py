@@ -1,0 +1,452 @@
+"""The simulated world: one Bullet client with the row, the berries, the leaves and the gripper.
+
+``BerryWorld`` owns its own ``BulletClient`` (never the module-level ``pybullet``
+calls, which go to client 0 and would couple envs).  ``reset`` rebuilds the
+world from scratch with ``resetSimulation``, so no solver or broadphase state
+survives from one episode into the next: the same scene and actions give the
+same episode, in this process or a fresh one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from berry_env.berry.shape import BerryShape
+from berry_env.gripper.geometry import GripperGeometry
+from berry_env.perception.ir_sensor import REFLECTANCE, AmbientLight, IRCalibration, IRSensorSpec, read_counts
+from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, TRAPDOOR_LINK, GripperBody
+from berry_env.sim.plant import BerryBody, build_berry, build_leaf, _quat_rotate
+from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
+from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
+
+COLLIDE_DEFAULT, COLLIDE_FRUIT, COLLIDE_GROUND, COLLIDE_STEM, COLLIDE_LEAF, COLLIDE_ALL = 1, 8, 16, 32, 64, -1
+"""Bullet collision filter bits: a pair collides if each one's group meets the other's mask."""
+
+GRAVITY = 9.81
+"""[m/s^2] standard gravity."""
+
+WORLD_LOW = np.array([-1.0, -1.0, -0.05])
+WORLD_HIGH = np.array([1.0, 1.0, 2.0])
+"""[m] the world box; a body outside it is a simulation failure (tested)."""
+
+IR_RAY_LENGTH = 0.060
+"""[m] length of each cast IR beam: past the 40 mm calibrated range, so anything
+the sensor could see is found; what lies beyond reads as nothing."""
+
+IR_RAY_INSET = 0.0005
+"""[m] the beam starts this far inside the finger's inner face, so it cannot hit its own finger."""
+
+CAMERA_OFFSET = np.array([0.0, -0.35, -0.10])
+"""[m] the detection camera relative to the target's shoulder: in the aisle, in
+front of and a little below the berries, looking at them (paper Fig. 8, 13a)."""
+
+OCCLUSION_RAYS = 48
+"""[-] rays from the camera to points on the target's visible side used to measure
+how much of it is hidden."""
+
+CALIBRATION_SEED = 20180521
+"""Seed of the one simulated calibration run of the device (Fig. 5b).  The
+calibration is a fixed property of the gripper, made once, not an episode's
+randomness (that comes from the env's ``np_random``)."""
+
+SETTLE_TIME = 0.6
+"""[s] the cut sequence waits this long after the blades open for the berry to drop
+into the container (a 150 mm fall takes 0.18 s; the rest lets it come to rest)."""
+
+FINGER_SETTLE_TIME = 0.1
+"""[s] pause with the fingers closed before the cutter runs."""
+
+
+@dataclass
+class Detection:
+    """What the RGB-D camera reports about the target (SI, world frame)."""
+
+    shoulder_centre: np.ndarray
+    shoulder_diameter: float
+    occlusion: float
+    """[-] fraction of the target's visible side hidden behind other things."""
+
+
+@dataclass
+class EpisodeState:
+    """What has happened to each berry this episode."""
+
+    n: int
+    damaged: np.ndarray = field(init=False)
+    cut: np.ndarray = field(init=False)
+    in_container: np.ndarray = field(init=False)
+    on_ground: np.ndarray = field(init=False)
+    release_height: np.ndarray = field(init=False)
+    stem_length_left: np.ndarray = field(init=False)
+    max_press_force: np.ndarray = field(init=False)
+    damage_cause: list = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.damaged = np.zeros(self.n, dtype=bool)
+        self.cut = np.zeros(self.n, dtype=bool)
+        self.in_container = np.zeros(self.n, dtype=bool)
+        self.on_ground = np.zeros(self.n, dtype=bool)
+        self.release_height = np.full(self.n, np.nan)
+        self.stem_length_left = np.full(self.n, np.nan)
+        self.max_press_force = np.zeros(self.n)
+        self.damage_cause = [""] * self.n
+
+
+def _rotate_many(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rows of v (n, 3) rotated by the unit quaternions q (n, 4) = (x, y, z, w)."""
+    ux, uy, uz, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
+    tx, ty, tz = 2.0 * (uy * vz - uz * vy), 2.0 * (uz * vx - ux * vz), 2.0 * (ux * vy - uy * vx)
+    return np.column_stack([
+        vx + w * tx + (uy * tz - uz * ty),
+        vy + w * ty + (uz * tx - ux * tz),
+        vz + w * tz + (ux * ty - uy * tx),
+    ])
+
+
+class BerryWorld:
+    """The physics of one env: build, step, sense, cut."""
+
+    def __init__(
+        self,
+        geometry: GripperGeometry,
+        sim: SimSpec,
+        servo: ServoSpec,
+        mount: MountSpec,
+        materials: MaterialSpec,
+        ir_spec: IRSensorSpec,
+        led_filter: bool,
+        calibration: str,
+        gui: bool = False,
+        visual: bool = False,
+    ) -> None:
+        self.geometry = geometry
+        self.sim = sim
+        self.servo_spec = servo
+        self.mount_spec = mount
+        self.materials = materials
+        self.ir_spec = ir_spec
+        self.led_filter = led_filter
+        self.visual = visual or gui
+        self.client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        if calibration == "ideal":
+            self.calibration = IRCalibration.ideal(ir_spec)
+        else:
+            self.calibration = IRCalibration.measure(np.random.default_rng(CALIBRATION_SEED), ir_spec)
+        self.gripper: GripperBody | None = None
+        self.berries: list[BerryBody] = []
+        self.leaves: list[tuple[int, int]] = []
+        self.sim_time = 0.0
+        self.closed = False
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, scene: SceneSpec, rng: np.random.Generator) -> Detection:
+        """Rebuild the world for ``scene``; returns the camera's detection of the target."""
+        c = self.client
+        c.resetSimulation()
+        c.setPhysicsEngineParameter(
+            fixedTimeStep=self.sim.control_period,
+            numSubSteps=self.sim.substeps,
+            numSolverIterations=self.sim.solver_iterations,
+            deterministicOverlappingPairs=1,
+        )
+        c.setGravity(0.0, 0.0, -GRAVITY)
+        if self.visual:
+            c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 0)
+        self.scene = scene
+        # the ground as a thin box, not a plane: a plane's infinite bounding box would pair it
+        # with every body in the broadphase (measured: 40 % of the step time)
+        ground_half = [1.0, 1.0, 0.01]
+        ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=[0.45, 0.36, 0.25, 1]) if self.visual else -1
+        self.ground = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=ground_half), ground_vis,
+                                        [0, 0, -ground_half[2]])
+        half = [0.6, GUTTER_WIDTH / 2.0, GUTTER_DEPTH / 2.0]
+        gutter_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=[0.9, 0.9, 0.9, 1]) if self.visual else -1
+        self.gutter = c.createMultiBody(
+            0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=half), gutter_vis,
+            [0.0, GUTTER_WIDTH / 2.0 + 0.01, GUTTER_UNDERSIDE + GUTTER_DEPTH / 2.0],
+        )
+        self.berries = [build_berry(c, spec, self.materials, self.visual) for spec in scene.berries]
+        # The ground collides with fruit only.  With the default filter the ground and the
+        # gripper multibody (which never comes near it) cost 60 % of every step in Bullet 3.2.7
+        # (measured in benchmarks/env_speed.py's history; cause inside Bullet not found).
+        c.setCollisionFilterGroupMask(self.ground, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
+        # peduncles touch the gripper and fruit, not each other or the leaves (ours: saves
+        # contact pairs in dense trusses; a peduncle is 2 mm thick and bends in reality)
+        for b in self.berries:
+            c.setCollisionFilterGroupMask(b.uid, -1, COLLIDE_DEFAULT | COLLIDE_FRUIT, COLLIDE_ALL)
+            c.setCollisionFilterGroupMask(b.uid, 0, COLLIDE_STEM, COLLIDE_DEFAULT | COLLIDE_FRUIT)
+        self.leaves = [build_leaf(c, spec, self.materials, self.visual) for spec in scene.leaves]
+        for uid, _ in self.leaves:
+            c.setCollisionFilterGroupMask(uid, -1, COLLIDE_LEAF, COLLIDE_ALL & ~(COLLIDE_STEM | COLLIDE_GROUND))
+        self.berry_index = {b.uid: i for i, b in enumerate(self.berries)}
+        self._com_offsets = np.array([b.com_offset for b in self.berries])
+        self._fruit_axes = np.array([b.fruit_axis for b in self.berries])
+        self._shoulder_depths = np.array([b.spec.shape.shoulder_depth for b in self.berries])
+        self._fruit_cache = None
+        self.leaf_uids = {uid for uid, _ in self.leaves}
+        self.state = EpisodeState(len(self.berries))
+        self.sim_time = 0.0
+
+        detection = self._detect(rng)
+        shape = BerryShape(float(np.clip(detection.shoulder_diameter, 0.010, 0.060)))
+        g = self.geometry
+        axis = np.append(detection.shoulder_centre[:2] + scene.target_offset, 0.0)
+        tip_z = detection.shoulder_centre[2] - (shape.length - shape.shoulder_depth)
+        start = axis + np.array([0.0, 0.0, tip_z - scene.start_below - g.closed_tip_height])
+        self.workspace_low = detection.shoulder_centre + np.array([-0.2, -0.2, -0.30])
+        self.workspace_high = detection.shoulder_centre + np.array([0.2, 0.2, 0.10])
+        self.gripper = GripperBody(
+            c, g, self.servo_spec, self.mount_spec, self.materials, start, self.workspace_low, self.workspace_high,
+            self.visual,
+        )
+        for link in (2, *FINGER_LINKS, TRAPDOOR_LINK):
+            c.setCollisionFilterGroupMask(self.gripper.uid, link, COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND)
+        self.gripper.command(np.zeros(3), 0.0)
+        self.detection = detection
+        self.ambient = AmbientLight(
+            mean_level=scene.sunlight_mean, level_std=scene.sunlight_std,
+            time_constant=scene.sunlight_time_constant, spec=self.ir_spec,
+        )
+        self.ambient.reset(rng)
+        self._joints = self.gripper.joint_positions()
+        if self.visual:
+            c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 1)
+        return detection
+
+    def _detect(self, rng: np.random.Generator) -> Detection:
+        """The RGB-D detection of the target: truth plus an error that grows with occlusion.
+
+        Occlusion is measured in the sim: rays from the camera to points spread
+        over the target's camera-facing side; the share that first hit anything
+        else is the hidden fraction.  Error std per axis = sigma + occlusion_sigma x hidden.
+        """
+        c, scene = self.client, self.scene
+        target = self.berries[0]
+        centre = self.fruit_shoulder_centre(0)
+        cam = centre + CAMERA_OFFSET
+        r = target.spec.shoulder_diameter / 2.0
+        shape = target.spec.shape
+        # points on the visible side: a grid over the projected silhouette
+        u = np.linspace(-0.8, 0.8, 8)
+        v = np.linspace(-0.2, 0.9, OCCLUSION_RAYS // 8)
+        pts = []
+        to_cam = (cam - centre) / np.linalg.norm(cam - centre)
+        side = np.cross(to_cam, [0.0, 0.0, 1.0])
+        side /= np.linalg.norm(side)
+        for vi in v:
+            depth = shape.shoulder_depth + vi * (shape.length - shape.shoulder_depth)
+            rad = float(shape.radius_at_depth(min(max(depth, 0.0), shape.length)))
+            for ui in u:
+                pts.append(centre + np.array([0, 0, -(depth - shape.shoulder_depth)]) + side * ui * rad
+                           + to_cam * rad * math.sqrt(max(0.0, 1 - ui * ui)) * 0.5)
+        pts = np.array(pts)
+        hits = c.rayTestBatch([cam.tolist()] * len(pts), pts.tolist())
+        hidden = sum(1 for h in hits if h[0] not in (-1, target.uid))
+        occlusion = hidden / len(pts)
+        sigma = scene.detection_sigma + scene.detection_occlusion_sigma * occlusion
+        d_sigma = scene.diameter_sigma + scene.diameter_occlusion_sigma * occlusion
+        det_centre = centre + rng.normal(0.0, sigma, 3)
+        det_diameter = float(target.spec.shoulder_diameter + rng.normal(0.0, d_sigma))
+        del r
+        return Detection(det_centre, det_diameter, occlusion)
+
+    # ----------------------------------------------------------------- reading
+    def fruit_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(calyx, unit axis calyx -> tip, shoulder centre) of every fruit, (n, 3) arrays [m],
+        read from Bullet once per physics update and cached."""
+        if self._fruit_cache is None:
+            c = self.client
+            poses = [c.getBasePositionAndOrientation(b.uid) for b in self.berries]
+            com = np.array([p[0] for p in poses])
+            q = np.array([p[1] for p in poses])
+            calyx = com - _rotate_many(q, self._com_offsets)
+            axis = _rotate_many(q, self._fruit_axes)
+            shoulder = calyx + axis * self._shoulder_depths[:, None]
+            self._fruit_cache = (calyx, axis, shoulder)
+        return self._fruit_cache
+
+    def fruit_pose(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """(calyx position [m], unit axis calyx -> tip) of berry i in the world."""
+        calyx, axis, _ = self.fruit_states()
+        return calyx[i], axis[i]
+
+    def fruit_shoulder_centre(self, i: int) -> np.ndarray:
+        return self.fruit_states()[2][i]
+
+    def mount_position(self) -> np.ndarray:
+        """[m] the gripper origin (centre of the finger-joint circle) in the world."""
+        return self._joints[:3].copy()
+
+    def finger_q(self) -> np.ndarray:
+        return self._joints[FINGER_LINKS[0] : FINGER_LINKS[-1] + 1].copy()
+
+    @property
+    def servo_angle(self) -> float:
+        return self.gripper.servo_angle
+
+    # ---------------------------------------------------------------- stepping
+    def step(self, periods: int = 1) -> None:
+        """Advance the physics by ``periods`` control periods (50 ms each, run by Bullet as
+        ``SimSpec.substeps`` internal steps), with damage and container bookkeeping.
+
+        The servo, the mount and the damage checks are updated once per period, as the
+        device's 20 Hz controller would; Bullet keeps the motor targets within a period.
+        """
+        c, gr, dt = self.client, self.gripper, self.sim.control_period
+        for _ in range(periods):
+            gr.update_finger_torques(self._joints[FINGER_LINKS[0] : FINGER_LINKS[-1] + 1])
+            gr.apply(dt, self._joints[:3].tolist())
+            c.stepSimulation()
+            self.sim_time += dt
+            self._fruit_cache = None
+            self._joints = gr.joint_positions()
+            self._check_press()
+        self._check_released()
+
+    def _check_press(self) -> None:
+        """Bruising: total normal force of gripper parts on each berry's fruit."""
+        contacts = self.client.getContactPoints(bodyA=self.gripper.uid)
+        if not contacts:
+            return
+        force = np.zeros(len(self.berries))
+        for ct in contacts:
+            i = self.berry_index.get(ct[2])
+            if i is not None and ct[4] == -1:  # the fruit, not its peduncle
+                force[i] += ct[9]
+        self.state.max_press_force = np.maximum(self.state.max_press_force, force)
+        bruised = (force > self.scene.bruise_force) & ~self.state.damaged
+        for i in np.flatnonzero(bruised):
+            self.state.damaged[i] = True
+            self.state.damage_cause[i] = f"pressed with {force[i]:.2f} N"
+
+    def _check_released(self) -> None:
+        """Falls: a released berry landing on the ground from too high is bruised;
+        one inside the container is counted."""
+        st = self.state
+        if not st.cut.any():
+            return
+        pos = self.mount_position()
+        g = self.geometry
+        for i in np.flatnonzero(st.cut):
+            calyx, axis = self.fruit_pose(i)
+            centre = calyx + axis * self.berries[i].spec.shape.length / 2.0
+            rel = centre - pos
+            st.in_container[i] = bool(
+                math.hypot(rel[0], rel[1]) < g.container_radius and -g.container_height - 0.01 < rel[2] < 0.0
+            )
+            if not st.on_ground[i] and self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=self.ground):
+                st.on_ground[i] = True
+                drop = st.release_height[i] - centre[2]
+                if drop > self.scene.drop_height and not st.damaged[i]:
+                    st.damaged[i] = True
+                    st.damage_cause[i] = f"dropped {drop:.2f} m onto the ground"
+
+    # ------------------------------------------------------------------ sensing
+    def ir_sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One 50 ms IR sample: (filtered counts, true beam distances [m], what was hit [kind codes])."""
+        pos = self.mount_position()
+        start, end, _ = self.gripper.ir_rays(pos, self.finger_q(), IR_RAY_LENGTH, IR_RAY_INSET)
+        hits = self.client.rayTestBatch(start.tolist(), end.tolist())
+        dist = np.full(3, np.inf)
+        refl = np.zeros(3)
+        for k, h in enumerate(hits):
+            uid = h[0]
+            if uid < 0:
+                continue
+            dist[k] = h[2] * IR_RAY_LENGTH
+            if uid == self.gripper.uid:
+                refl[k] = REFLECTANCE["finger"]
+            elif uid in self.berry_index:
+                refl[k] = REFLECTANCE["berry"] if h[1] == -1 else REFLECTANCE["stem"]
+            elif uid in self.leaf_uids:
+                refl[k] = REFLECTANCE["leaf"]
+            else:
+                refl[k] = REFLECTANCE["leaf"] * 0.5  # gutter and ground: far outside the range anyway
+        on = self.ambient.advance(self.ir_spec.sample_period - self.ir_spec.led_period, rng)
+        off = self.ambient.advance(self.ir_spec.led_period, rng)
+        counts = read_counts(dist, refl, on, off, rng, self.led_filter, self.ir_spec)
+        return counts, dist, refl
+
+    # ------------------------------------------------------------------ cutting
+    def cut(self) -> list[int]:
+        """Close the blades now: every peduncle crossing the cutting position within the
+        blades' reach is cut there; a blade crossing a fruit damages it.  Returns the cut berries."""
+        g = self.geometry
+        pos = self.mount_position()
+        plane_z = pos[2] + g.cut_height
+        cut = []
+        for i, b in enumerate(self.berries):
+            if not b.attached:
+                continue
+            calyx, axis = self.fruit_pose(i)
+            top = np.array(b.spec.anchor)
+            # the blade disc against the fruit: its section at the cutting plane
+            if abs(axis[2]) > 1e-6:
+                s = (calyx[2] - plane_z) / -axis[2]
+                shape = b.spec.shape
+                if 0.0 < s < shape.length:
+                    p = calyx + axis * s
+                    r = float(shape.radius_at_depth(s))
+                    if math.hypot(p[0] - pos[0], p[1] - pos[1]) - r < g.cutter_blade_radius and not self.state.damaged[i]:
+                        self.state.damaged[i] = True
+                        self.state.damage_cause[i] = "cut by the blade"
+            # the peduncle: its link is straight from the calyx to the truss
+            if not (calyx[2] < plane_z < top[2]):
+                continue
+            stem_top = self._stem_top(i)
+            f = (plane_z - calyx[2]) / (stem_top[2] - calyx[2])
+            crossing = calyx + f * (stem_top - calyx)
+            if math.hypot(crossing[0] - pos[0], crossing[1] - pos[1]) <= g.cutter_blade_radius:
+                self._release(i, float(np.linalg.norm(crossing - calyx)))
+                cut.append(i)
+        return cut
+
+    def _stem_top(self, i: int) -> np.ndarray:
+        b = self.berries[i]
+        state = self.client.getLinkState(b.uid, 0)
+        centre, orn = np.array(state[4]), np.array(state[5])
+        return centre + _quat_rotate(orn, np.array([0.0, 0.0, b.spec.stem_length / 2.0]))
+
+    def _release(self, i: int, stem_left: float) -> None:
+        c, b = self.client, self.berries[i]
+        c.removeConstraint(b.constraint)
+        b.attached = False
+        c.setCollisionFilterGroupMask(b.uid, 0, 0, 0)
+        if self.visual:
+            c.changeVisualShape(b.uid, 0, rgbaColor=[0, 0, 0, 0])
+        st = self.state
+        st.cut[i] = True
+        st.stem_length_left[i] = stem_left
+        calyx, axis = self.fruit_pose(i)
+        st.release_height[i] = (calyx + axis * b.spec.shape.length / 2.0)[2]
+
+    # ------------------------------------------------------------------ checks
+    def bodies_inside_world(self) -> bool:
+        c = self.client
+        uids = [b.uid for b in self.berries] + [u for u, _ in self.leaves]
+        for uid in uids:
+            p = np.array(c.getBasePositionAndOrientation(uid)[0])
+            if np.any(p < WORLD_LOW) or np.any(p > WORLD_HIGH) or not np.all(np.isfinite(p)):
+                return False
+        return bool(np.all(np.isfinite(self._joints)))
+
+    def fruit_speeds(self) -> np.ndarray:
+        """[m/s] linear speed of every fruit."""
+        return np.array([np.linalg.norm(self.client.getBaseVelocity(b.uid)[0]) for b in self.berries])
+
+    def close(self) -> None:
+        if not self.closed:
+            try:
+                self.client.disconnect()
+            except pybullet.error:
+                pass
+            self.closed = True
+
+
+__all__ = ["BerryWorld", "Detection", "EpisodeState", "BODY_LINK", "MOUNT_JOINTS"]

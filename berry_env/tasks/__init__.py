@@ -1,0 +1,1 @@
+"""Tasks: what counts as success and how it is rewarded."""

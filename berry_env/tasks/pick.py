@@ -1,0 +1,106 @@
+"""The picking task: success, the per-step reward and its terms.
+
+Success (``info["is_success"]``): the target, and only the target, was cut, lies
+in the container, and no berry was damaged (the target by pressing, a blade or
+a fall; any other berry likewise).
+
+Dense reward, summed from these terms (each reported in ``info`` as
+``reward_<term>``; weights are constructor kwargs of the env):
+
+* ``alignment``  = -alignment_weight x min(d_xy / 20 mm, 1): horizontal distance of the
+  target's shoulder from the gripper axis, while the target hangs;
+* ``swallow``    = +swallow_weight while the target's shoulder is inside the finger ring
+  (above the joint plane, below the finger tips, within the opening);
+* ``neighbours`` = -neighbour_weight x the number of other berries inside the ring;
+* ``damage``     = -damage_weight x berries newly damaged this step;
+* ``time``       = -time_weight every step;
+* ``outcome``    = +success_weight on success, -failure_weight when a cut ends the
+  episode without success.
+
+Sparse reward: ``outcome`` only, as 1.0 on success and 0.0 otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+REWARD_TERMS = ("alignment", "swallow", "neighbours", "damage", "time", "outcome")
+
+_ALIGN_SCALE = 0.020  # [m] distance at which the alignment penalty saturates
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    alignment_weight: float = 0.05
+    swallow_weight: float = 0.05
+    neighbour_weight: float = 0.05
+    damage_weight: float = 2.0
+    time_weight: float = 0.005
+    success_weight: float = 10.0
+    failure_weight: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
+                raise ValueError(f"reward weight {name} must be a finite number, got {value!r}")
+
+
+def inside_ring_all(world) -> np.ndarray:
+    """Per berry: whether its shoulder centre is inside the finger ring (gripper frame), with
+    the fingers where they are (their mean joint angle, not the servo's command)."""
+    g = world.geometry
+    rel = world.fruit_states()[2] - world.mount_position()
+    theta = g.closed_finger_angle + float(np.mean(world.finger_q()))
+    top = g.finger_length * math.sin(theta)
+    opening = max(g.joint_circle_radius - g.finger_length * math.cos(theta), 0.0)
+    attached = np.array([b.attached for b in world.berries])
+    return attached & (rel[:, 2] > 0.0) & (rel[:, 2] < top) & (np.hypot(rel[:, 0], rel[:, 1]) < opening + 1e-9)
+
+
+def inside_ring(world, i: int) -> bool:
+    """Whether hanging berry i's shoulder centre is inside the finger ring."""
+    return bool(inside_ring_all(world)[i])
+
+
+def outcome(world) -> dict:
+    """The episode's outcome so far, from the world's bookkeeping."""
+    st = world.state
+    others = np.arange(len(world.berries)) != 0
+    wrong = np.flatnonzero(others & (st.cut | st.in_container))
+    target_cut = bool(st.cut[0])
+    success = bool(target_cut and st.in_container[0] and not st.damaged.any() and wrong.size == 0)
+    stem = float(st.stem_length_left[0]) * 1000.0 if target_cut else float("nan")
+    return {
+        "is_success": success,
+        "target_cut": target_cut,
+        "target_in_container": bool(st.in_container[0]),
+        "damaged": tuple(int(i) for i in np.flatnonzero(st.damaged)),
+        "wrong_berries": tuple(int(i) for i in wrong),
+        "stem_length_mm": stem,
+    }
+
+
+def step_reward(world, weights: RewardWeights, sparse: bool, newly_damaged: int, terminal: bool,
+                result: dict) -> tuple[float, dict]:
+    """(reward, {term: value}) for one env step."""
+    terms = dict.fromkeys(REWARD_TERMS, 0.0)
+    if sparse:
+        terms["outcome"] = 1.0 if (terminal and result["is_success"]) else 0.0
+        return terms["outcome"], terms
+    ring = inside_ring_all(world)
+    if world.berries[0].attached:
+        rel = world.fruit_shoulder_centre(0) - world.mount_position()
+        terms["alignment"] = -weights.alignment_weight * min(math.hypot(rel[0], rel[1]) / _ALIGN_SCALE, 1.0)
+        if ring[0]:
+            terms["swallow"] = weights.swallow_weight
+    crowd = int(ring[1:].sum())
+    terms["neighbours"] = -weights.neighbour_weight * crowd
+    terms["damage"] = -weights.damage_weight * newly_damaged
+    terms["time"] = -weights.time_weight
+    if terminal:
+        terms["outcome"] = weights.success_weight if result["is_success"] else -weights.failure_weight
+    return float(sum(terms.values())), terms
