@@ -3,8 +3,10 @@
 ``berry demo`` runs the gripper's models end to end on built-in defaults: the
 kinematics (Eq. 1-4), the IR chain with and without the sunlight filter
 (Fig. 5), section localisation (Eq. 5-9) of berries placed off-centre, and the
-stem-length correction (Eq. 11-13).  Subcommands that need torch or
-stable-baselines3 import them only when they run.
+stem-length correction (Eq. 11-13); then a few episodes of every Pick env.
+``berry episodes`` runs only the episodes, ``berry record`` saves one as a GIF
+or MP4.  Subcommands that need torch or stable-baselines3 import them only
+when they run.
 """
 
 from __future__ import annotations
@@ -92,6 +94,85 @@ def _demo(args: argparse.Namespace) -> int:
             f"| {to_mm(oz):6.2f} |"
         )
         del shape
+    print("\n## Pick episodes (oracle: privileged scripted reference; random: uniform actions)\n")
+    args.episodes = args.episodes_per_env
+    return _episodes(args)
+
+
+def _make_policy(name: str, env):
+    if name == "random":
+        class _Random:
+            def predict(self, observation, state=None, episode_start=None, deterministic=True):
+                return env.action_space.sample(), state
+        return _Random()
+    if name == "oracle":
+        from berry_env.oracle import OraclePolicy
+
+        return OraclePolicy(env)
+    raise ValueError(f"unknown policy {name!r}; choose 'random' or 'oracle'")
+
+
+def _episodes(args: argparse.Namespace) -> int:
+    """Run a few episodes of each Pick env with the oracle and a random policy."""
+    import gymnasium as gym
+
+    import berry_env
+
+    print("| env | policy | episodes | success | mean sim time [s] |")
+    print("|---|---|---:|---:|---:|")
+    for env_id in berry_env.ENV_IDS:
+        for name in ("oracle", "random"):
+            env = gym.make(env_id)
+            env.action_space.seed(args.seed)
+            policy = _make_policy(name, env)
+            wins, times = 0, []
+            for k in range(args.episodes):
+                obs, _ = env.reset(seed=args.seed + k)
+                while True:
+                    action, _ = policy.predict(obs)
+                    obs, _, term, trunc, info = env.step(action)
+                    if term or trunc:
+                        break
+                wins += bool(info["is_success"])
+                times.append(info["sim_time_s"])
+            env.close()
+            print(f"| {env_id} | {name} | {args.episodes} | {wins / args.episodes:.0%} | {np.mean(times):.2f} |")
+    return 0
+
+
+def _record(args: argparse.Namespace) -> int:
+    """Save one episode as a GIF or MP4."""
+    import gymnasium as gym
+
+    import berry_env  # noqa: F401
+
+    try:
+        import imageio.v2 as imageio
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise SystemExit("berry record needs imageio: pip install 'berry_env[render]'") from exc
+    if not args.out.lower().endswith((".gif", ".mp4")):
+        raise SystemExit(f"--out must end in .gif or .mp4, got {args.out!r}")
+    env = gym.make(args.env, render_mode="rgb_array")
+    env.action_space.seed(args.seed)
+    policy = _make_policy(args.policy, env)
+    obs, _ = env.reset(seed=args.seed)
+    frames = [env.render()]
+    for _ in range(args.max_steps):
+        action, _ = policy.predict(obs)
+        obs, _, term, trunc, info = env.step(action)
+        frames.append(env.render())
+        if term or trunc:
+            break
+    fps = env.unwrapped.metadata["render_fps"]
+    env.close()
+    if args.out.lower().endswith(".mp4"):
+        try:
+            imageio.mimsave(args.out, frames, fps=fps)
+        except Exception as exc:  # imageio raises several types when no ffmpeg backend is installed
+            raise SystemExit(f"writing MP4 needs an ffmpeg backend (pip install imageio-ffmpeg): {exc}") from exc
+    else:
+        imageio.mimsave(args.out, frames, duration=1000.0 / fps, loop=0)
+    print(f"wrote {len(frames)} frames to {args.out} (success: {info['is_success']})")
     return 0
 
 
@@ -101,7 +182,19 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="run the gripper's models end to end on built-in defaults")
     demo.add_argument("--seed", type=int, default=0, help="seed of the demo's random generator (default 0)")
     demo.add_argument("--berries", type=int, default=6, help="berries to localise (default 6)")
+    demo.add_argument("--episodes-per-env", type=int, default=10, help="episodes per env and policy (default 10)")
     demo.set_defaults(func=_demo)
+    episodes = sub.add_parser("episodes", help="run Pick episodes with the oracle and a random policy")
+    episodes.add_argument("--episodes", type=int, default=10)
+    episodes.add_argument("--seed", type=int, default=0)
+    episodes.set_defaults(func=_episodes)
+    rec = sub.add_parser("record", help="save one episode as a GIF or MP4")
+    rec.add_argument("--env", default="berry_env/PickDense-v0")
+    rec.add_argument("--policy", default="oracle", help="random or oracle (privileged scripted reference)")
+    rec.add_argument("--seed", type=int, default=0)
+    rec.add_argument("--max-steps", type=int, default=300)
+    rec.add_argument("--out", default="episode.gif")
+    rec.set_defaults(func=_record)
     return parser
 
 

@@ -64,12 +64,9 @@ SCENE_NAMES = ("pick_isolated", "pick_cluster", "pick_dense")
 
 
 def config_dir() -> Path:
-    """The folder of the shipped YAML files (``configs/`` of the repository, installed
-    as the package data ``berry_env/configs``)."""
-    packaged = resources.files("berry_env") / "configs"
-    if packaged.is_dir():
-        return Path(str(packaged))
-    return Path(__file__).resolve().parent.parent / "configs"
+    """The folder of the shipped YAML files: ``berry_env/configs``, a link to the
+    repository's ``configs/`` in a checkout and a copy of it in an installed package."""
+    return Path(str(resources.files("berry_env") / "configs"))
 
 
 def _load_yaml(path: Path) -> dict:

@@ -11,7 +11,7 @@ at the time limit (truncated, by the registered ``max_episode_steps``).
      acceleration limit and stops at the workspace boundary;
 3.   servo command: the finger opening's servo target, -1 = closed (phi = 0),
      +1 = fully open (phi = 28.3 deg, r = 40 mm); the servo moves at its speed limit;
-4.   cut command: > 0 runs the device's close-fingers-then-cut sequence inside
+4.   cut command: > 0.5 runs the device's close-fingers-then-cut sequence inside
      this step (fingers close, blades close and cut, blades open, the berry drops
      into the container); the episode then ends.
 
@@ -37,8 +37,8 @@ the 3 nearest other berries' shoulder centres relative to the gripper (9, / 0.35
 0 where absent), whether the target hangs, is inside the ring, is damaged, and
 the number of other berries inside the ring / 10; all clipped to [-1, 1].
 ``obs_mode="depth"`` gives a Dict with the default vector under ``"state"`` and a
-32 x 32 depth image from a camera in the container looking up through the
-fingers under ``"depth"`` (1 x 32 x 32, metres / 0.3, in [0, 1]).
+48 x 48 depth image from a camera in the container looking up through the
+fingers under ``"depth"`` (uint8, 1 x 48 x 48, 0-255 for 0-0.3 m).
 """
 
 from __future__ import annotations
@@ -67,7 +67,10 @@ DISPLACEMENT_SCALE = 0.35  # [m]
 DIAMETER_SCALE = 0.060  # [m]
 BEAM_SCALE = 0.060  # [m]
 DEPTH_FAR = 0.30  # [m]
-DEPTH_SIZE = 32
+DEPTH_SIZE = 48  # [px] SB3's default CnnPolicy needs at least 36 x 36
+CUT_THRESHOLD = 0.5
+"""The cut command (action[4]) above which the cut sequence runs.  Ours: above 0, a
+uniformly random policy would end half its episodes on the first step."""
 TIME_LIMIT_S = 15.0
 """[s] sim time of an episode (300 steps of 50 ms): twice the paper's 7.49 s per berry."""
 
@@ -159,7 +162,7 @@ class BerryPickEnv(gym.Env, EzPickle):
         elif obs_mode == "depth":
             self.observation_space = spaces.Dict({
                 "state": state_space,
-                "depth": spaces.Box(0.0, 1.0, shape=(1, DEPTH_SIZE, DEPTH_SIZE), dtype=np.float32),
+                "depth": spaces.Box(0, 255, shape=(1, DEPTH_SIZE, DEPTH_SIZE), dtype=np.uint8),
             })
         else:
             self.observation_space = state_space
@@ -183,7 +186,7 @@ class BerryPickEnv(gym.Env, EzPickle):
             raise RuntimeError("the episode has ended (or reset() was never called): call reset() before step()")
         a = self._validate_action(action)
         w = self.world
-        if a[4] > 0.0:
+        if a[4] > CUT_THRESHOLD:
             self._run_cut_sequence()
             self._cut_done = True
         else:
@@ -293,7 +296,7 @@ class BerryPickEnv(gym.Env, EzPickle):
         img = c.getCameraImage(DEPTH_SIZE, DEPTH_SIZE, view, proj, renderer=c.ER_TINY_RENDERER)
         buf = np.reshape(np.asarray(img[3], dtype=np.float64), (DEPTH_SIZE, DEPTH_SIZE))
         depth = DEPTH_FAR * near / (DEPTH_FAR - (DEPTH_FAR - near) * buf)
-        return np.clip(depth / DEPTH_FAR, 0.0, 1.0).astype(np.float32)[None]
+        return np.rint(np.clip(depth / DEPTH_FAR, 0.0, 1.0) * 255.0).astype(np.uint8)[None]
 
     def _info(self, terms: dict, result: dict) -> dict:
         info = dict(result)

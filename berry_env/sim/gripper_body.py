@@ -96,6 +96,7 @@ class GripperBody:
         self.workspace_low = np.asarray(workspace_low, dtype=float)
         self.workspace_high = np.asarray(workspace_high, dtype=float)
         self.azimuths, self.active_mask = finger_azimuths(geometry)
+        self._active_dirs = [(math.cos(a), math.sin(a)) for a in self.azimuths[self.active_mask]]
         self.servo_angle = 0.0
         self.servo_target = 0.0
         self.trapdoor_open = False
@@ -330,19 +331,24 @@ class GripperBody:
         q[:3] += MOUNT_ROOT
         return q
 
-    def ir_rays(self, mount_position: np.ndarray, finger_q: np.ndarray, length: float, start_inset: float):
-        """World-frame (from, to) [m] of the three IR beams of the active fingers (sensors 1, 2, 3).
+    def ir_rays(self, mount_position, finger_q, length: float, start_inset: float):
+        """World-frame beam starts and ends [m] of the three IR sensors (1, 2, 3) as lists of
+        [x, y, z], and their fingers' angles theta [rad].
 
         The sensor sits ``ir_mount_distance`` along its finger on the inner face;
         the beam is perpendicular to the finger, inward and down (paper Eq. 5, 11).
+        Plain floats: this runs every env step.
         """
         g = self.geometry
-        az = self.azimuths[self.active_mask]
-        theta = g.closed_finger_angle + finger_q[self.active_mask]
-        radial = np.stack([np.cos(az), np.sin(az)], axis=1)
-        # sensor position: joint + S * (inward cos, up sin), then inset off the surface
-        horiz = g.joint_circle_radius - g.ir_mount_distance * np.cos(theta) - start_inset * np.sin(theta)
-        height = g.ir_mount_distance * np.sin(theta) - start_inset * np.cos(theta)
-        start = np.column_stack([radial * horiz[:, None], height]) + mount_position
-        beam = np.column_stack([-radial * np.sin(theta)[:, None], -np.cos(theta)])
-        return start, start + beam * length, theta
+        starts, ends, thetas = [], [], []
+        mx, my, mz = (float(v) for v in mount_position)
+        for k, (cos_az, sin_az) in enumerate(self._active_dirs):
+            theta = g.closed_finger_angle + float(finger_q[2 * k])
+            ct, st = math.cos(theta), math.sin(theta)
+            horiz = g.joint_circle_radius - g.ir_mount_distance * ct - start_inset * st
+            height = g.ir_mount_distance * st - start_inset * ct
+            sx, sy, sz = mx + cos_az * horiz, my + sin_az * horiz, mz + height
+            starts.append([sx, sy, sz])
+            ends.append([sx - cos_az * st * length, sy - sin_az * st * length, sz - ct * length])
+            thetas.append(theta)
+        return starts, ends, thetas

@@ -195,7 +195,7 @@ def build_berry(client, spec: BerrySpec, materials: MaterialSpec, visual: bool) 
     for link in (-1, 0):
         inertia = [max(floor, v) for v in c.getDynamicsInfo(uid, link)[2]]
         c.changeDynamics(uid, link, localInertiaDiagonal=inertia, lateralFriction=materials.friction,
-                         linearDamping=0.0, angularDamping=materials.stem_damping)
+                         linearDamping=materials.stem_damping, angularDamping=materials.stem_damping)
     constraint = c.createConstraint(
         uid, 0, -1, -1, c.JOINT_POINT2POINT, [0, 0, 0], [0.0, 0.0, stem_len / 2.0], list(spec.anchor)
     )

@@ -81,38 +81,50 @@ def _spheres(spec: BerrySpec) -> list[tuple[np.ndarray, float]]:
     ]
 
 
-def _berries_clear(a: BerrySpec, b: BerrySpec) -> bool:
-    for ca, ra in _spheres(a):
-        for cb, rb in _spheres(b):
-            if np.linalg.norm(ca - cb) < ra + rb + _CLEARANCE:
-                return False
-    # a peduncle passing through the other fruit
-    for stem_owner, fruit in ((a, b), (b, a)):
-        top = np.array(stem_owner.anchor)
-        calyx_z = top[2] - stem_owner.stem_length
-        for c, r in _spheres(fruit):
-            if c[2] + r > calyx_z and np.hypot(*(c[:2] - top[:2])) < r + stem_owner.stem_diameter + _CLEARANCE:
-                return False
-    return True
+class _Occupancy:
+    """Bounding spheres and peduncles of the berries placed so far, for vectorised overlap tests."""
 
+    def __init__(self) -> None:
+        self.centres = np.zeros((0, 3))
+        self.radii = np.zeros(0)
+        self.stems = np.zeros((0, 4))  # x, y, calyx z, radius + clearance
 
-def _leaf_clear(leaf: LeafSpec, berries: list[BerrySpec]) -> bool:
-    rot = _euler_to_matrix(leaf.euler)
-    normal = rot[:, 2]
-    centre = np.array(leaf.centre)
-    half_diag = math.hypot(leaf.size / 2.0, 0.4 * leaf.size)
-    for b in berries:
-        for c, r in _spheres(b):
-            off = c - centre
-            across = abs(off @ normal)
-            along = np.linalg.norm(off - (off @ normal) * normal)
-            if across < r + _CLEARANCE and along < half_diag + r:
+    def add(self, spec: BerrySpec) -> None:
+        sph = _spheres(spec)
+        self.centres = np.vstack([self.centres, [c for c, _ in sph]])
+        self.radii = np.concatenate([self.radii, [r for _, r in sph]])
+        top = spec.anchor
+        self.stems = np.vstack([self.stems, [top[0], top[1], top[2] - spec.stem_length,
+                                             spec.stem_diameter + _CLEARANCE]])
+
+    def berry_fits(self, spec: BerrySpec) -> bool:
+        sph = _spheres(spec)
+        for c, r in sph:
+            if np.any(np.linalg.norm(self.centres - c, axis=1) < self.radii + r + _CLEARANCE):
                 return False
-        top = np.array(b.anchor)
-        calyx = top - np.array([0.0, 0.0, b.stem_length])
-        if calyx[2] < centre[2] + half_diag and np.hypot(*(centre[:2] - top[:2])) < half_diag:
+            # another berry's peduncle through this fruit
+            horiz = np.hypot(self.stems[:, 0] - c[0], self.stems[:, 1] - c[1])
+            if np.any((c[2] + r > self.stems[:, 2]) & (horiz < r + self.stems[:, 3])):
+                return False
+        # this berry's peduncle through another fruit
+        top = spec.anchor
+        calyx_z = top[2] - spec.stem_length
+        horiz = np.hypot(self.centres[:, 0] - top[0], self.centres[:, 1] - top[1])
+        return not np.any((self.centres[:, 2] + self.radii > calyx_z)
+                          & (horiz < self.radii + spec.stem_diameter + _CLEARANCE))
+
+    def leaf_fits(self, leaf: LeafSpec) -> bool:
+        rot = _euler_to_matrix(leaf.euler)
+        normal = rot[:, 2]
+        centre = np.array(leaf.centre)
+        half_diag = math.hypot(leaf.size / 2.0, 0.4 * leaf.size)
+        off = self.centres - centre
+        across = off @ normal
+        along = np.linalg.norm(off - across[:, None] * normal, axis=1)
+        if np.any((np.abs(across) < self.radii + _CLEARANCE) & (along < half_diag + self.radii)):
             return False
-    return True
+        horiz = np.hypot(self.stems[:, 0] - centre[0], self.stems[:, 1] - centre[1])
+        return not np.any((self.stems[:, 2] < centre[2] + half_diag) & (horiz < half_diag))
 
 
 def _euler_to_matrix(euler) -> np.ndarray:
@@ -146,6 +158,8 @@ def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
 
     target = berry(True, 0.0, 0.0, None)
     berries = [target]
+    occupied = _Occupancy()
+    occupied.add(target)
     target_calyx_z = anchor_z - target.stem_length
     n_neighbours = int(rng.integers(cfg["neighbours"][0], cfg["neighbours"][1] + 1))
     min_stem = mm(cfg["stem_length_mm"][0]) * 0.5
@@ -158,8 +172,9 @@ def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
             if anchor_z - calyx_z < min_stem:
                 continue
             cand = berry(ripe, dist * math.cos(ang), dist * math.sin(ang), calyx_z)
-            if all(_berries_clear(cand, other) for other in berries):
+            if occupied.berry_fits(cand):
                 berries.append(cand)
+                occupied.add(cand)
                 break
     shoulder = _spheres(target)[0][0]
     leaves: list[LeafSpec] = []
@@ -174,7 +189,7 @@ def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
                 size=mm(_uniform(rng, cfg["leaf_size_mm"])),
                 euler=(float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.6, 0.6)), float(rng.uniform(0, math.pi))),
             )
-            if _leaf_clear(leaf, berries) and all(
+            if occupied.leaf_fits(leaf) and all(
                 np.linalg.norm(np.array(leaf.centre) - np.array(o.centre)) > 0.5 * (leaf.size + o.size) for o in leaves
             ):
                 leaves.append(leaf)

@@ -125,9 +125,10 @@ class MaterialSpec:
     five times the leaf's weight, so it stays put on its own but gives way to a
     finger."""
 
-    stem_damping: float = 0.05
-    """[-] Bullet angular damping of hanging berries: the peduncle's internal
-    friction.  Ours: a pushed berry swings back within a few seconds."""
+    stem_damping: float = 1.0
+    """[1/s] Bullet's linear and angular damping of hanging berries (Featherstone bodies:
+    a force m v (c + c |v|) against the motion): the peduncle's internal friction and the
+    air.  Ours: a pushed berry comes to rest within a few swings (a few seconds)."""
 
     friction: float = 0.6
     """[-] Coulomb friction of berry skin on PLA and on leaves.  Ours."""

@@ -97,6 +97,18 @@ class EpisodeState:
         self.damage_cause = [""] * self.n
 
 
+class _CachedBulletClient(BulletClient):
+    """pybullet_utils' BulletClient, which builds a new ``functools.partial`` on every
+    attribute lookup; this one keeps each bound function after its first use (30 lookups
+    an env step).  Every call still goes to this client's own physics server."""
+
+    def __getattr__(self, name):
+        attribute = super().__getattr__(name)
+        if name != "disconnect" and callable(attribute):
+            self.__dict__[name] = attribute
+        return attribute
+
+
 def _rotate_many(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rows of v (n, 3) rotated by the unit quaternions q (n, 4) = (x, y, z, w)."""
     ux, uy, uz, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
@@ -133,7 +145,7 @@ class BerryWorld:
         self.ir_spec = ir_spec
         self.led_filter = led_filter
         self.visual = visual or gui
-        self.client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        self.client = _CachedBulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
         if calibration == "ideal":
             self.calibration = IRCalibration.ideal(ir_spec)
         else:
@@ -350,11 +362,11 @@ class BerryWorld:
     # ------------------------------------------------------------------ sensing
     def ir_sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One 50 ms IR sample: (filtered counts, true beam distances [m], what was hit [kind codes])."""
-        pos = self.mount_position()
-        start, end, _ = self.gripper.ir_rays(pos, self.finger_q(), IR_RAY_LENGTH, IR_RAY_INSET)
-        hits = self.client.rayTestBatch(start.tolist(), end.tolist())
-        dist = np.full(3, np.inf)
-        refl = np.zeros(3)
+        start, end, _ = self.gripper.ir_rays(self._joints[:3], self._joints[FINGER_LINKS[0]:], IR_RAY_LENGTH,
+                                             IR_RAY_INSET)
+        hits = self.client.rayTestBatch(start, end)
+        dist = [math.inf] * 3
+        refl = [0.0] * 3
         for k, h in enumerate(hits):
             uid = h[0]
             if uid < 0:
@@ -370,8 +382,9 @@ class BerryWorld:
                 refl[k] = REFLECTANCE["leaf"] * 0.5  # gutter and ground: far outside the range anyway
         on = self.ambient.advance(self.ir_spec.sample_period - self.ir_spec.led_period, rng)
         off = self.ambient.advance(self.ir_spec.led_period, rng)
-        counts = read_counts(dist, refl, on, off, rng, self.led_filter, self.ir_spec)
-        return counts, dist, refl
+        dist_arr = np.array(dist)
+        counts = read_counts(dist_arr, np.array(refl), on, off, rng, self.led_filter, self.ir_spec)
+        return counts, dist_arr, np.array(refl)
 
     # ------------------------------------------------------------------ cutting
     def cut(self) -> list[int]:
@@ -403,7 +416,7 @@ class BerryWorld:
             f = (plane_z - calyx[2]) / (stem_top[2] - calyx[2])
             crossing = calyx + f * (stem_top - calyx)
             if math.hypot(crossing[0] - pos[0], crossing[1] - pos[1]) <= g.cutter_blade_radius:
-                self._release(i, float(np.linalg.norm(crossing - calyx)))
+                self.release_berry(i, float(np.linalg.norm(crossing - calyx)))
                 cut.append(i)
         return cut
 
@@ -413,8 +426,11 @@ class BerryWorld:
         centre, orn = np.array(state[4]), np.array(state[5])
         return centre + _quat_rotate(orn, np.array([0.0, 0.0, b.spec.stem_length / 2.0]))
 
-    def _release(self, i: int, stem_left: float) -> None:
+    def release_berry(self, i: int, stem_left: float) -> None:
+        """Free berry i from its plant as a cut at ``stem_left`` [m] above its calyx would."""
         c, b = self.client, self.berries[i]
+        if not b.attached:
+            raise ValueError(f"berry {i} is already off its plant")
         c.removeConstraint(b.constraint)
         b.attached = False
         c.setCollisionFilterGroupMask(b.uid, 0, 0, 0)
@@ -425,6 +441,7 @@ class BerryWorld:
         st.stem_length_left[i] = stem_left
         calyx, axis = self.fruit_pose(i)
         st.release_height[i] = (calyx + axis * b.spec.shape.length / 2.0)[2]
+        self._fruit_cache = None
 
     # ------------------------------------------------------------------ checks
     def bodies_inside_world(self) -> bool:

@@ -73,7 +73,7 @@ def outcome(world) -> dict:
     wrong = np.flatnonzero(others & (st.cut | st.in_container))
     target_cut = bool(st.cut[0])
     success = bool(target_cut and st.in_container[0] and not st.damaged.any() and wrong.size == 0)
-    stem = float(st.stem_length_left[0]) * 1000.0 if target_cut else float("nan")
+    stem = float(st.stem_length_left[0]) * 1000.0 if target_cut else None  # None, not NaN: NaN != NaN
     return {
         "is_success": success,
         "target_cut": target_cut,

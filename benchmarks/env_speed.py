@@ -1,0 +1,111 @@
+"""Env steps per second and reset time of every berry_env id, with panda-gym's
+PandaPickAndPlace-v3 measured in the same run as the reference, and the
+stability of the berries under random actions.
+
+    python benchmarks/env_speed.py [--steps 3000] [--resets 50] [--json out.json]
+
+Every env gets the same kind of load: uniformly random actions from a seeded
+action space, reset when an episode ends (resets counted in the step time, as
+a training loop sees them).  A berry_env action whose cut command is above 0.5
+(one in four uniform samples) runs the whole 1 s close-cut-drop sequence in
+that step and ends the episode; so each berry env is measured twice, with
+uniform random actions and with random motion but no cut (the steps a policy
+spends searching and aligning, almost all of its steps).  Stability: the fastest hanging (not yet cut) berry
+seen at any step, which must stay under ``MAX_HANGING_SPEED``.
+panda-gym is a benchmark-only dependency (``pip install panda-gym``); without it
+the reference row is skipped and says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import berry_env
+
+MAX_HANGING_SPEED = 1.0
+"""[m/s] bound on any hanging berry's speed under random actions: the mount moves at
+most 0.1 m/s and a finger tip at most ~2.5 m/s, so a faster berry means the solver
+has injected energy."""
+
+
+def measure(env_id: str, steps: int, resets: int, seed: int = 0, berry: bool = True, cut: bool = True) -> dict:
+    env = gym.make(env_id)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    t0 = time.perf_counter()
+    for i in range(resets):
+        env.reset(seed=seed + 1 + i)
+    reset_ms = (time.perf_counter() - t0) / resets * 1e3
+    env.reset(seed=seed)
+    fastest = 0.0
+    episodes = 0
+    t0 = time.perf_counter()
+    probe_time = 0.0
+    for i in range(steps):
+        action = env.action_space.sample()
+        if not cut:
+            action[4] = -1.0  # never run the cut sequence: only motion steps
+        _, _, term, trunc, _ = env.step(action)
+        if berry and i % 10 == 0:
+            p0 = time.perf_counter()
+            world = env.unwrapped.world
+            speeds = world.fruit_speeds()
+            hanging = np.array([b.attached for b in world.berries])
+            if hanging.any():
+                fastest = max(fastest, float(speeds[hanging].max()))
+            probe_time += time.perf_counter() - p0
+        if term or trunc:
+            episodes += 1
+            env.reset()
+    elapsed = time.perf_counter() - t0 - probe_time
+    env.close()
+    row = {"env_id": env_id, "actions": "random" if cut else "random, no cut", "steps_per_s": steps / elapsed,
+           "reset_ms": reset_ms, "episodes": episodes}
+    if berry:
+        row["fastest_hanging_berry_m_s"] = fastest
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--resets", type=int, default=50)
+    parser.add_argument("--json", default=None, help="also write the rows to this JSON file")
+    args = parser.parse_args()
+    rows = []
+    try:
+        import panda_gym  # noqa: F401
+
+        rows.append(measure("PandaPickAndPlace-v3", args.steps, args.resets, berry=False))
+        rows[-1]["actions"] = "random"
+    except ImportError:
+        print("panda-gym not installed: no reference row (pip install panda-gym)")
+    for env_id in berry_env.ENV_IDS:
+        for cut in (True, False):
+            rows.append(measure(env_id, args.steps, args.resets, cut=cut))
+    ref = rows[0]["steps_per_s"] if rows and rows[0]["env_id"].startswith("Panda") else None
+    print(f"\n{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+          f"{args.steps} random-action steps per env\n")
+    print("| env | actions | steps/s | vs Panda | episodes | reset [ms] | fastest hanging berry [m/s] |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for r in rows:
+        rel = f"{r['steps_per_s'] / ref:.2f}x" if ref else "-"
+        fast = f"{r['fastest_hanging_berry_m_s']:.3f}" if "fastest_hanging_berry_m_s" in r else "-"
+        print(f"| {r['env_id']} | {r['actions']} | {r['steps_per_s']:.0f} | {rel} | {r['episodes']} "
+              f"| {r['reset_ms']:.1f} | {fast} |")
+    unstable = [r["env_id"] for r in rows if r.get("fastest_hanging_berry_m_s", 0.0) > MAX_HANGING_SPEED]
+    print(f"\nberry stability (every hanging berry under {MAX_HANGING_SPEED} m/s): "
+          f"{'FAILED for ' + ', '.join(unstable) if unstable else 'ok'}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(rows, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()

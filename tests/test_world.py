@@ -1,0 +1,180 @@
+"""Physics and bookkeeping of the world: cutting, stem length, damage, swinging, container, sensing."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import berry_env  # noqa: F401
+from berry_env.oracle import OraclePolicy
+from berry_env.units import mm
+
+
+def run_oracle(env, seed, **kw):
+    env.reset(seed=seed)
+    policy = OraclePolicy(env, **kw)
+    for _ in range(300):
+        action, _ = policy.predict(None)
+        _, _, term, trunc, info = env.step(action)
+        if term or trunc:
+            return info
+    return info
+
+
+def test_oracle_picks_isolated_berries_with_the_wanted_stem(make_env):
+    env = make_env("berry_env/PickIsolated-v0")
+    results = [run_oracle(env, seed) for seed in range(6)]
+    assert all(r["is_success"] for r in results), [r for r in results if not r["is_success"]]
+    stems = [r["stem_length_mm"] for r in results]
+    # the cut is made at the cutting position, 10 mm above the calyx along a near-vertical stem
+    assert np.mean(stems) == pytest.approx(10.0, abs=1.5)
+
+
+def test_stem_length_follows_the_request(make_env):
+    env = make_env("berry_env/PickIsolated-v0", berry_tilt_deg=[0, 0])
+    info = run_oracle(env, 1, stem_length=mm(20))
+    assert info["target_cut"] and info["stem_length_mm"] == pytest.approx(20.0, abs=2.0)
+
+
+def test_cutting_with_nothing_inside_cuts_nothing(make_env):
+    env = make_env("berry_env/PickIsolated-v0")
+    env.reset(seed=0)
+    _, reward, term, _, info = env.step(np.array([0, 0, 0, -1, 1], dtype=np.float32))
+    assert term and not info["target_cut"] and not info["is_success"]
+    assert info["reward_outcome"] < 0
+    assert info["sim_time_s"] > 0.5  # the close-cut-open sequence ran inside the step
+
+
+def _lift_open_to(world, plane_above_calyx, periods=200):
+    """Open the fingers and move the mount so the cutting plane sits at the given height above
+    the target's calyx (negative: below it, through the fruit)."""
+    g = world.geometry
+    for _ in range(periods):
+        calyx, _ = world.fruit_pose(0)
+        want = calyx + np.array([0.0, 0.0, plane_above_calyx - g.cut_height])
+        err = want - world.mount_position()
+        world.gripper.command(np.clip(err * 20.0, -0.1, 0.1), g.max_servo_angle)
+        world.step(1)
+    return err
+
+
+def test_blade_through_the_fruit_damages_it(make_env):
+    env = make_env("berry_env/PickIsolated-v0", berry_tilt_deg=[0, 0])
+    env.reset(seed=2)
+    world = env.unwrapped.world
+    err = _lift_open_to(world, -mm(8))
+    assert np.linalg.norm(err) < mm(1)
+    assert world.cut() == []  # the peduncle does not cross the blades: nothing is cut ...
+    assert world.state.damaged[0] and "blade" in world.state.damage_cause[0]  # ... but the fruit is
+
+
+def test_the_blades_cut_every_peduncle_they_cross(make_env):
+    env = make_env("berry_env/PickIsolated-v0", berry_tilt_deg=[0, 0])
+    env.reset(seed=2)
+    world = env.unwrapped.world
+    _lift_open_to(world, mm(12))
+    assert world.cut() == [0]
+    assert not world.state.damaged[0]
+    assert world.state.stem_length_left[0] == pytest.approx(mm(12), abs=mm(1.5))
+
+
+def test_pressing_harder_than_the_bruise_threshold_damages(make_env):
+    env = make_env("berry_env/PickIsolated-v0", bruise_force_n=1e-4)
+    info = run_oracle(env, 0)
+    assert 0 in info["damaged"] and "pressed" in env.unwrapped.world.state.damage_cause[0]
+    gentle = run_oracle(make_env("berry_env/PickIsolated-v0"), 0)
+    assert gentle["damaged"] == ()
+
+
+def test_a_fall_onto_the_ground_damages(make_env):
+    env = make_env("berry_env/PickIsolated-v0")
+    env.reset(seed=0)
+    world = env.unwrapped.world
+    # move the gripper aside and drop the berry from the plant: ~0.8 m onto the ground
+    world.gripper.command(np.array([0.1, 0.0, 0.0]), 0.0)
+    world.step(40)
+    world.release_berry(0, mm(10))
+    world.step(40)
+    assert world.state.on_ground[0] and world.state.damaged[0]
+    assert "dropped" in world.state.damage_cause[0]
+
+
+def test_pushed_berry_swings_away_and_comes_back(make_env):
+    env = make_env("berry_env/PickIsolated-v0", berry_tilt_deg=[0, 0])
+    env.reset(seed=0)
+    world = env.unwrapped.world
+    c = world.client
+    start = world.fruit_shoulder_centre(0).copy()
+    c.resetBaseVelocity(world.berries[0].uid, [0.3, 0.0, 0.0], [0, 0, 0])
+    world.step(4)
+    away = np.linalg.norm(world.fruit_shoulder_centre(0)[:2] - start[:2])
+    assert away > mm(10)
+    world.step(200)  # 10 s
+    back = np.linalg.norm(world.fruit_shoulder_centre(0)[:2] - start[:2])
+    assert back < mm(3) and world.fruit_speeds()[0] < 0.01
+
+
+def test_trapdoor_empties_the_container(make_env):
+    env = make_env("berry_env/PickIsolated-v0")
+    info = run_oracle(env, 3)
+    world = env.unwrapped.world
+    assert info["target_in_container"]
+    world.gripper.trapdoor_open = True
+    world.step(20)
+    assert not world.state.in_container[0]
+
+
+def test_detection_error_grows_with_occlusion():
+    iso = gym.make("berry_env/PickIsolated-v0")
+    dense = gym.make("berry_env/PickDense-v0")
+    try:
+        occ_iso, occ_dense, err_iso, err_dense = [], [], [], []
+        for seed in range(25):
+            for env, occ, err in ((iso, occ_iso, err_iso), (dense, occ_dense, err_dense)):
+                env.reset(seed=seed)
+                w = env.unwrapped.world
+                occ.append(w.detection.occlusion)
+                err.append(np.linalg.norm(w.detection.shoulder_centre - w.fruit_shoulder_centre(0)))
+        assert max(occ_iso) == 0.0
+        assert np.mean(occ_dense) > 0.1
+        assert np.mean(err_dense) > np.mean(err_iso)
+    finally:
+        iso.close()
+        dense.close()
+
+
+def test_ir_sensors_see_a_swallowed_berry(make_env):
+    env = make_env("berry_env/PickIsolated-v0", sunlight=[0.0, 0.0], berry_tilt_deg=[0, 0])
+    env.reset(seed=4)
+    world = env.unwrapped.world
+    policy = OraclePolicy(env)
+    start_obs = env.unwrapped._observation()
+    assert np.all(np.abs(start_obs[:3]) < 0.02)  # nothing in the ring: only noise
+    seen = False
+    for _ in range(200):
+        action, _ = policy.predict(None)
+        action[4] = -1.0
+        obs, *_ = env.step(action)
+        if np.all(np.isfinite(env.unwrapped._ir_dist)) and np.all(obs[:3] > 0.02):
+            seen = True
+            break
+    assert seen
+    hit_kinds = world.ir_sample(env.unwrapped.np_random)[2]
+    assert np.all(hit_kinds > 0)
+
+
+def test_container_capacity_comes_from_the_config(make_env):
+    env = make_env("berry_env/PickIsolated-v0", container_capacity=7)
+    env.reset(seed=0)
+    assert env.unwrapped.world.scene.container_capacity == 7
+
+
+def test_episode_starts_below_the_detected_target(env_id, make_env):
+    env = make_env(env_id)
+    obs, _ = env.reset(seed=0)
+    w = env.unwrapped.world
+    rel = w.mount_position() - w.detection.shoulder_centre
+    assert math.hypot(rel[0], rel[1]) < mm(1e-6) + np.linalg.norm(w.scene.target_offset)
+    assert rel[2] < -mm(60)
+    assert obs[4:7] == pytest.approx(rel / 0.35, abs=1e-6)
