@@ -82,6 +82,26 @@ _CONSTRUCTOR_KWARGS = (
 )
 
 
+def decode_observation(obs, ir_spec: IRSensorSpec | None = None, geometry: GripperGeometry = DEFAULT_GEOMETRY) -> dict:
+    """The default observation vector (the first 13 values) in SI units, as a controller reads it.
+
+    Returns ``ir_counts`` (3, ADC counts), ``servo_angle`` [rad], ``displacement`` (3, [m]: gripper
+    origin minus the detected target's shoulder centre), ``detected_diameter`` [m],
+    ``mount_velocity`` (3, [m/s]), ``cut_done`` (bool) and ``elapsed`` (fraction of the time limit).
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    full_scale = (ir_spec or IRSensorSpec()).adc_full_scale
+    return {
+        "ir_counts": o[0:3] * full_scale,
+        "servo_angle": float(o[3]) * geometry.max_servo_angle,
+        "displacement": o[4:7] * DISPLACEMENT_SCALE,
+        "detected_diameter": float(o[7]) * DIAMETER_SCALE,
+        "mount_velocity": o[8:11] * MountSpec().search_speed,
+        "cut_done": bool(o[11] > 0.5),
+        "elapsed": float(o[12]),
+    }
+
+
 class BerryPickEnv(gym.Env, EzPickle):
     """Pick the target berry of a scene; see the module docstring for spaces and reward."""
 

@@ -30,9 +30,14 @@ UNRIPE_COLOR = (0.72, 0.85, 0.55, 1.0)
 STEM_COLOR = (0.30, 0.55, 0.20, 1.0)
 LEAF_COLOR = (0.16, 0.45, 0.14, 1.0)
 
-_HULL_AZIMUTHS = 8  # vertices per ring of the berry hull; ours (a regular octagon: the hull's
-# radius is within 7.6 % of the model's between vertices, exact at them; 12 costs 15 % more time)
-_HULL_RINGS = 7  # rings along the axis; ours
+_HULL_AZIMUTHS = 12  # vertices per ring of the berry hull; ours: with the vertices pushed out so the
+# polygon's mean radius is the model's, the hull is within +-1.7 % of the model all round (an octagon
+# would be +-4 %, which would dominate the IR diameter error)
+_HULL_RINGS = 8  # rings along the axis; ours
+HULL_MARGIN = 0.0003
+"""[m] Bullet's collision margin on berry hulls.  Bullet inflates a convex hull by its margin
+(default ~1 mm here, seen by the IR rays); ours is 0.3 mm, and the vertices are pulled in by it,
+so rays and contacts meet the model's surface."""
 
 
 @dataclass(frozen=True)
@@ -104,11 +109,13 @@ def berry_hull(shape: BerryShape) -> tuple[np.ndarray, np.ndarray]:
     depth = np.linspace(0.0, shape.length, _HULL_RINGS)
     radius = np.asarray(shape.radius_at_depth(depth))
     az = np.linspace(0.0, 2.0 * math.pi, _HULL_AZIMUTHS, endpoint=False)
-    verts = [[0.0, 0.0, 0.0]]
+    polygon = 2.0 / (1.0 + math.cos(math.pi / _HULL_AZIMUTHS))  # vertex radius / model radius
+    verts = [[0.0, 0.0, -HULL_MARGIN]]
     for h, r in zip(depth[:-1], radius[:-1]):
+        rv = max(r * polygon - HULL_MARGIN, 0.0)
         for a in az:
-            verts.append([r * math.cos(a), r * math.sin(a), -h])
-    verts.append([0.0, 0.0, -shape.length])
+            verts.append([rv * math.cos(a), rv * math.sin(a), -h])
+    verts.append([0.0, 0.0, -shape.length + HULL_MARGIN])
     verts = np.array(verts)
     n, rings = _HULL_AZIMUTHS, _HULL_RINGS - 1
     tris = []
@@ -196,6 +203,7 @@ def build_berry(client, spec: BerrySpec, materials: MaterialSpec, visual: bool) 
         inertia = [max(floor, v) for v in c.getDynamicsInfo(uid, link)[2]]
         c.changeDynamics(uid, link, localInertiaDiagonal=inertia, lateralFriction=materials.friction,
                          linearDamping=materials.stem_damping, angularDamping=materials.stem_damping)
+    c.changeDynamics(uid, -1, collisionMargin=HULL_MARGIN, activationState=c.ACTIVATION_STATE_ENABLE_SLEEPING)
     constraint = c.createConstraint(
         uid, 0, -1, -1, c.JOINT_POINT2POINT, [0, 0, 0], [0.0, 0.0, stem_len / 2.0], list(spec.anchor)
     )
@@ -210,7 +218,8 @@ def build_leaf(client, spec: LeafSpec, materials: MaterialSpec, visual: bool) ->
     vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=LEAF_COLOR) if visual else -1
     orn = c.getQuaternionFromEuler(list(spec.euler))
     uid = c.createMultiBody(materials.leaf_mass, col, vis, list(spec.centre), orn)
-    c.changeDynamics(uid, -1, lateralFriction=materials.friction, linearDamping=0.5, angularDamping=0.5)
+    c.changeDynamics(uid, -1, lateralFriction=materials.friction, linearDamping=0.5, angularDamping=0.5,
+                     activationState=c.ACTIVATION_STATE_ENABLE_SLEEPING)
     cons = c.createConstraint(uid, -1, -1, -1, c.JOINT_FIXED, [0, 0, 0], [0, 0, 0], list(spec.centre),
                               childFrameOrientation=orn)
     c.changeConstraint(cons, maxForce=materials.leaf_holding_force)

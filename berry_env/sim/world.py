@@ -371,7 +371,7 @@ class BerryWorld:
             uid = h[0]
             if uid < 0:
                 continue
-            dist[k] = h[2] * IR_RAY_LENGTH
+            dist[k] = h[2] * IR_RAY_LENGTH + IR_RAY_INSET  # from the sensor face, where Eq. 5-7 put it
             if uid == self.gripper.uid:
                 refl[k] = REFLECTANCE["finger"]
             elif uid in self.berry_index:
@@ -432,6 +432,7 @@ class BerryWorld:
         if not b.attached:
             raise ValueError(f"berry {i} is already off its plant")
         c.removeConstraint(b.constraint)
+        c.changeDynamics(b.uid, -1, activationState=c.ACTIVATION_STATE_WAKE_UP)  # a resting berry may sleep
         b.attached = False
         c.setCollisionFilterGroupMask(b.uid, 0, 0, 0)
         if self.visual:

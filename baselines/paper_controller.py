@@ -1,0 +1,245 @@
+"""The paper's controller as a policy: IR localisation, two PID loops and stem-length control.
+
+Xiong, From & Isler (ICRA 2018), Sec. IV and Fig. 13: move below the detected
+berry, open the fingers to its detected size (inverse kinematics, Eq. 1-4),
+lift slowly while the IR sensors search, swallow, run two parallel PID loops
+on error_x and error_y (Eq. 10) until under the threshold, move by offset_z for
+the wanted stem length (Eq. 11-13), close the fingers and cut.
+
+It reads only the default observation (what the device and its camera give:
+IR counts, servo angle, displacement from the detection, detected diameter,
+mount velocity), never privileged state.  IR counts become distances through
+the device's calibration (``IRCalibration``, Fig. 5b), as on the real gripper.
+It follows stable-baselines3's ``predict`` interface, so one evaluator runs it
+exactly as it runs a trained agent; it is stateful per env (the phase), reset
+by ``episode_start``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from berry_env.envs.pick_env import decode_observation
+from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
+from berry_env.gripper.kinematics import finger_angle, servo_angle_for_opening
+from berry_env.perception.ir_sensor import IRCalibration, IRSensorSpec
+from berry_env.perception.localisation import locate_section
+from berry_env.perception.stem_length import section_height, stem_offset_z
+from berry_env.sim.specs import MountSpec, SimSpec
+from berry_env.sim.world import CALIBRATION_SEED
+from berry_env.units import mm
+
+CONFIG_PATH = Path(__file__).resolve().parent.parent / "configs" / "baseline.yaml"
+
+
+class Phase(enum.IntEnum):
+    APPROACH = 0
+    SEARCH = 1
+    ALIGN = 2
+    STEM = 3
+    CUT = 4
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains, speeds and thresholds (``configs/baseline.yaml``; mm at this edge, SI inside)."""
+
+    opening_margin_mm: float = 6.0
+    centre_tolerance_mm: float = 1.0
+    search_speed_m_s: float = 0.03
+    swallow_fraction: float = 0.6
+    search_limit_mm: float = 10.0
+    kp_per_s: float = 1.5
+    ki_per_s2: float = 0.0
+    kd: float = 0.0
+    target_x_mm: float = 0.0
+    target_y_mm: float = 0.0
+    threshold_mm: float = 1.5
+    align_timeout_s: float = 5.0
+    stem_length_mm: float = 10.0
+    z_gain_per_s: float = 4.0
+    z_tolerance_mm: float = 0.5
+
+    @classmethod
+    def load(cls, path: str | Path = CONFIG_PATH, **overrides) -> ControllerConfig:
+        """Read the YAML, apply keyword overrides; unknown keys are an error naming them."""
+        with open(path, encoding="utf-8") as fh:
+            values = yaml.safe_load(fh) or {}
+        values.update(overrides)
+        valid = set(cls.__dataclass_fields__)
+        unknown = sorted(set(values) - valid)
+        if unknown:
+            raise ValueError(f"unknown controller setting(s) {unknown}; valid: {sorted(valid)}")
+        for k, v in values.items():
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+                raise ValueError(f"controller setting {k} must be a finite number, got {v!r}")
+        return cls(**values)
+
+
+class PID:
+    """One PID loop on a scalar error [m] giving a velocity [m/s], sampled every ``dt`` [s]."""
+
+    def __init__(self, kp: float, ki: float, kd: float, dt: float, limit: float) -> None:
+        self.kp, self.ki, self.kd, self.dt, self.limit = kp, ki, kd, dt, limit
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self.previous: float | None = None
+
+    def __call__(self, error: float) -> float:
+        derivative = 0.0 if self.previous is None else (error - self.previous) / self.dt
+        self.previous = error
+        unclamped = self.kp * error + self.ki * (self.integral + error * self.dt) + self.kd * derivative
+        if abs(unclamped) < self.limit:  # anti-windup: integrate only while not saturated
+            self.integral += error * self.dt
+        out = self.kp * error + self.ki * self.integral + self.kd * derivative
+        return max(-self.limit, min(self.limit, out))
+
+
+@dataclass
+class _EnvState:
+    phase: Phase = Phase.APPROACH
+    time_in_phase: float = 0.0
+    target_z: float = 0.0
+    last_section: tuple | None = None
+    log: list = field(default_factory=list)
+
+
+class PaperController:
+    """The paper's picking controller with SB3's ``predict`` interface (default observations only)."""
+
+    def __init__(
+        self,
+        config: ControllerConfig | None = None,
+        geometry: GripperGeometry = DEFAULT_GEOMETRY,
+        ir_spec: IRSensorSpec | None = None,
+        calibration: IRCalibration | None = None,
+    ) -> None:
+        self.config = config or ControllerConfig.load()
+        self.geometry = geometry
+        self.ir_spec = ir_spec or IRSensorSpec()
+        self.calibration = calibration or IRCalibration.measure(np.random.default_rng(CALIBRATION_SEED), self.ir_spec)
+        self.dt = SimSpec().control_period
+        self.action_scale = MountSpec().search_speed
+        self._states: list[_EnvState] = []
+        self._pids: list[tuple[PID, PID]] = []
+
+    # ------------------------------------------------------------------ SB3 API
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Actions for a single observation (13,) or a batch (n, 13); returns (actions, state)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        n = batch.shape[0]
+        while len(self._states) < n:
+            self._states.append(_EnvState())
+            self._pids.append(self._new_pids())
+        if episode_start is not None:
+            for i, start in enumerate(np.atleast_1d(episode_start)[:n]):
+                if start:
+                    self.reset(i)
+        actions = np.stack([self._act(i, batch[i]) for i in range(n)]).astype(np.float32)
+        return (actions[0] if single else actions), state
+
+    def reset(self, index: int = 0) -> None:
+        """Start a new episode for env ``index``."""
+        while len(self._states) <= index:
+            self._states.append(_EnvState())
+            self._pids.append(self._new_pids())
+        self._states[index] = _EnvState()
+        for pid in self._pids[index]:
+            pid.reset()
+
+    def phase(self, index: int = 0) -> Phase:
+        return self._states[index].phase
+
+    # ---------------------------------------------------------------- control
+    def _new_pids(self) -> tuple[PID, PID]:
+        c = self.config
+        return (PID(c.kp_per_s, c.ki_per_s2, c.kd, self.dt, self.action_scale),
+                PID(c.kp_per_s, c.ki_per_s2, c.kd, self.dt, self.action_scale))
+
+    def sense(self, obs: np.ndarray):
+        """(section estimate, beam distances [m], finger angle [rad]) from one observation."""
+        g = self.geometry
+        counts = obs[0:3] * self.ir_spec.adc_full_scale
+        distances = np.asarray(self.calibration.distance(counts))
+        phi = float(np.clip(obs[3] * g.max_servo_angle, g.min_servo_angle, g.max_servo_angle))
+        theta = float(finger_angle(max(phi, 0.0), g))
+        return locate_section(distances, theta, g), distances, theta
+
+    def _act(self, i: int, obs: np.ndarray) -> np.ndarray:
+        c, g, st = self.config, self.geometry, self._states[i]
+        o = decode_observation(obs, self.ir_spec, g)
+        disp = o["displacement"]
+        d_max = float(np.clip(o["detected_diameter"], mm(10), mm(60)))
+        opening = min(d_max / 2.0 + mm(c.opening_margin_mm), g.max_opening_radius)
+        servo_target = float(servo_angle_for_opening(opening, g))
+        servo_cmd = servo_target / g.max_servo_angle * 2.0 - 1.0
+        v = np.zeros(3)
+        cut = False
+        st.time_in_phase += self.dt
+        if st.phase == Phase.APPROACH:
+            v[:2] = np.clip(-disp[:2] * 4.0, -self.action_scale, self.action_scale)
+            servo_ready = abs(o["servo_angle"] - servo_target) < math.radians(1.0)
+            if servo_ready and np.hypot(*disp[:2]) < mm(c.centre_tolerance_mm):
+                self._enter(st, Phase.SEARCH)
+        elif st.phase == Phase.SEARCH:
+            v[:2] = np.clip(-disp[:2] * 4.0, -self.action_scale, self.action_scale)
+            v[2] = c.search_speed_m_s
+            est, dist, theta = self.sense(obs)
+            if est.valid and est.diameter >= c.swallow_fraction * d_max:
+                st.last_section = (est, float(dist[0]), theta)
+                self._enter(st, Phase.ALIGN)
+                v[:] = 0.0
+            elif disp[2] > -mm(c.search_limit_mm):
+                cut = True  # searched past the berry without swallowing it: give up
+                self._enter(st, Phase.CUT)
+        elif st.phase == Phase.ALIGN:
+            est, dist, theta = self.sense(obs)
+            if est.valid:
+                st.last_section = (est, float(dist[0]), theta)
+                ex = est.offset_x + mm(c.target_x_mm)  # Eq. 10
+                ey = est.offset_y + mm(c.target_y_mm)
+                pid_x, pid_y = self._pids[i]
+                v[0], v[1] = pid_x(ex), pid_y(ey)
+                if math.hypot(ex, ey) < mm(c.threshold_mm):
+                    self._start_stem(st, disp, d_max)
+            if st.phase == Phase.ALIGN and st.time_in_phase > c.align_timeout_s:
+                self._start_stem(st, disp, d_max)
+        elif st.phase == Phase.STEM:
+            dz = st.target_z - disp[2]
+            v[2] = float(np.clip(dz * c.z_gain_per_s, -self.action_scale, self.action_scale))
+            if abs(dz) < mm(c.z_tolerance_mm) and np.linalg.norm(o["mount_velocity"]) < 0.005:
+                cut = True
+                self._enter(st, Phase.CUT)
+        else:
+            cut = True
+        action = np.zeros(5)
+        action[:3] = np.clip(v / self.action_scale, -1.0, 1.0)
+        action[3] = servo_cmd
+        action[4] = 1.0 if cut else -1.0
+        return action
+
+    def _start_stem(self, st: _EnvState, disp: np.ndarray, d_max: float) -> None:
+        """Eq. 11-13: the z move that leaves ``stem_length_mm`` of stem."""
+        c = self.config
+        if st.last_section is None:
+            st.target_z = disp[2]
+        else:
+            est, mdp1, theta = st.last_section
+            l_sg = section_height(mdp1, theta, self.geometry)
+            # D_max is the camera's detection (the paper: from the camera or an IR scan)
+            st.target_z = disp[2] + stem_offset_z(mm(c.stem_length_mm), est.diameter, l_sg, d_max, self.geometry)
+        self._enter(st, Phase.STEM)
+
+    def _enter(self, st: _EnvState, phase: Phase) -> None:
+        st.phase = phase
+        st.time_in_phase = 0.0

@@ -1,0 +1,16 @@
+# The paper's controller (baselines/paper_controller.py): gains, speeds and thresholds.
+opening_margin_mm: 6.0        # fingers open to detected shoulder radius + this (inverse kinematics)
+centre_tolerance_mm: 1.0      # before the search, centre under the detection to within this
+search_speed_m_s: 0.03        # slow lift while the IR sensors search (paper: "slow speed lifted up")
+swallow_fraction: 0.9         # swallowed once the IR section is at least this fraction of D_max
+search_limit_mm: 10.0         # give up the search when the joint plane comes this close under the detected shoulder
+kp_per_s: 1.5                 # PID on error_x, error_y (Eq. 10): velocity [m/s] per metre of error
+ki_per_s2: 0.0
+kd: 0.0                       # [s]
+target_x_mm: 0.0              # target_x, target_y of Eq. 10: the cutting position offset (Table II)
+target_y_mm: 0.0
+threshold_mm: 1.5             # alignment done below this error (paper: 1.5 mm in picking)
+align_timeout_s: 5.0          # cut anyway after this long aligning
+stem_length_mm: 10.0          # l_stem of Eq. 13 (paper's stem length experiment: 10 mm)
+z_gain_per_s: 4.0             # P gain of the offset_z move
+z_tolerance_mm: 0.5
