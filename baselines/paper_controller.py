@@ -96,10 +96,10 @@ class PID:
     def __call__(self, error: float) -> float:
         derivative = 0.0 if self.previous is None else (error - self.previous) / self.dt
         self.previous = error
-        unclamped = self.kp * error + self.ki * (self.integral + error * self.dt) + self.kd * derivative
-        if abs(unclamped) < self.limit:  # anti-windup: integrate only while not saturated
-            self.integral += error * self.dt
-        out = self.kp * error + self.ki * self.integral + self.kd * derivative
+        candidate = self.integral + error * self.dt
+        out = self.kp * error + self.ki * candidate + self.kd * derivative
+        if abs(out) <= self.limit:  # anti-windup: the integral only grows while not saturated
+            self.integral = candidate
         return max(-self.limit, min(self.limit, out))
 
 

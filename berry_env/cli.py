@@ -176,6 +176,21 @@ def _record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval(args: argparse.Namespace) -> int:
+    """Evaluate a policy over seeded episodes and print/write its metrics."""
+    import json
+
+    from agents.evaluation import evaluate, markdown_table, write_json
+
+    env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
+    result = evaluate(args.policy, args.env, args.episodes, args.seed, args.workers, env_kwargs, progress=True)
+    print(markdown_table([result]))
+    if args.json:
+        write_json(result, args.json)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="berry", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -195,6 +210,15 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--max-steps", type=int, default=300)
     rec.add_argument("--out", default="episode.gif")
     rec.set_defaults(func=_record)
+    ev = sub.add_parser("eval", help="evaluate a policy (baseline, random, oracle or an SB3 zip) over seeded episodes")
+    ev.add_argument("--policy", required=True, help="baseline | random | oracle | PATH to an SB3 model zip")
+    ev.add_argument("--env", default="berry_env/PickDense-v0")
+    ev.add_argument("--episodes", type=int, default=50)
+    ev.add_argument("--seed", type=int, default=0, help="episode k runs with seed SEED + k")
+    ev.add_argument("--workers", type=int, default=1, help="worker processes (same results as 1)")
+    ev.add_argument("--json", default=None, help="write the metrics (and every episode) to this JSON file")
+    ev.add_argument("--env-kwargs", default=None, help='JSON dict of gym.make kwargs, e.g. \'{"neighbours": [8, 9]}\'')
+    ev.set_defaults(func=_eval)
     return parser
 
 

@@ -1,0 +1,244 @@
+"""One evaluator for every policy: the paper's controller, random actions, the privileged
+oracle, or a trained stable-baselines3 model, all through SB3's ``predict`` interface.
+
+Episode k of an evaluation runs with ``reset(seed=seed + k)`` and a policy reset
+for that episode (a random policy's action space is seeded with the same seed),
+so episodes are independent and the results with W worker processes are the
+same as with one.
+
+Metrics (Pick envs; each episode picks one target):
+
+* ``success_rate``: the target cut and in the container and no other berry cut or
+  swallowed, damage allowed (the paper's "success counting damaged berries",
+  Table III), with ``success_ci95``, its 95 % Wilson interval;
+* ``damage_free_success_rate``: the same and nothing damaged (``info["is_success"]``);
+* ``damage_rate``, ``wrong_berry_rate``: episodes with a damaged berry / with another
+  berry cut or swallowed;
+* ``stem_length_mm``: {mean, std} over the episodes whose target was cut;
+* ``time_per_berry_s``: {mean, std} of simulated time per picked berry (an episode's
+  sim time for a successful Pick episode; Harvest: picking time per berry).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+import berry_env  # noqa: F401  (registers the ids)
+
+BUILTIN_POLICIES = ("baseline", "random", "oracle")
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> list[float]:
+    """95 % Wilson score interval [low, high] for a binomial proportion."""
+    if n <= 0:
+        return [0.0, 1.0]
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
+class RandomPolicy:
+    """Uniform random actions from the env's action space, seeded per episode."""
+
+    def __init__(self, env) -> None:
+        self.env = env
+
+    def seed(self, seed: int) -> None:
+        self.env.action_space.seed(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self.env.action_space.sample(), state
+
+
+def load_sb3_model(path: str):
+    """Load an SB3 (or sb3-contrib) model zip, trying the algorithms it could be."""
+    from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
+
+    candidates = [PPO, SAC, TD3, A2C, DDPG]
+    try:
+        from sb3_contrib import TQC, RecurrentPPO
+
+        candidates += [TQC, RecurrentPPO]
+    except ImportError:
+        pass
+    errors = []
+    for algo in candidates:
+        try:
+            return algo.load(path, device="cpu")
+        except Exception as exc:  # each wrong algorithm raises something different
+            errors.append(f"{algo.__name__}: {type(exc).__name__}")
+    raise ValueError(f"{path!r} is not a stable-baselines3 model zip this evaluator can load ({'; '.join(errors)})")
+
+
+def make_policy(spec: str, env):
+    """``baseline``, ``random``, ``oracle``, or a path to an SB3 model zip."""
+    if spec == "baseline":
+        from baselines import PaperController
+
+        inner = env.unwrapped
+        return PaperController(geometry=inner.geometry, ir_spec=inner.ir_spec, calibration=inner.world.calibration)
+    if spec == "random":
+        return RandomPolicy(env)
+    if spec == "oracle":
+        from berry_env.oracle import OraclePolicy
+
+        return OraclePolicy(env)
+    if os.path.exists(spec) or os.path.exists(spec + ".zip"):
+        return load_sb3_model(spec)
+    raise ValueError(f"unknown policy {spec!r}: use one of {list(BUILTIN_POLICIES)} or a path to an SB3 model zip")
+
+
+@dataclass
+class _Job:
+    policy: str
+    env_id: str
+    seeds: list[int]
+    env_kwargs: dict
+
+
+def run_episode(env, policy, seed: int) -> dict:
+    """One episode with ``reset(seed=seed)``; returns its record."""
+    if hasattr(policy, "seed"):
+        policy.seed(seed)
+    if hasattr(policy, "reset"):
+        policy.reset(0)
+    obs, info = env.reset(seed=seed)
+    state, start = None, np.ones((1,), dtype=bool)
+    steps = 0
+    while True:
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.zeros((1,), dtype=bool)
+        obs, _, term, trunc, info = env.step(action)
+        steps += 1
+        if term or trunc:
+            break
+    picked = int(info.get("berries_picked", 1 if info["target_cut"] else 0))
+    picking_time = info.get("picking_time_s", info["sim_time_s"])
+    return {
+        "seed": seed,
+        "success": bool(info["target_cut"] and info["target_in_container"] and not info["wrong_berries"]),
+        "damage_free_success": bool(info["is_success"]),
+        "damaged": bool(info["damaged"]),
+        "wrong": bool(info["wrong_berries"]),
+        "stem_length_mm": info["stem_length_mm"],
+        "sim_time_s": float(info["sim_time_s"]),
+        "picked": picked,
+        "time_per_berry_s": float(picking_time / picked) if picked else None,
+        "total_time_per_berry_s": float(info["sim_time_s"] / picked) if picked else None,
+        "steps": steps,
+    }
+
+
+def _worker(job: _Job) -> list[dict]:
+    env = gym.make(job.env_id, **job.env_kwargs)
+    try:
+        policy = make_policy(job.policy, env)
+        return [run_episode(env, policy, s) for s in job.seeds]
+    finally:
+        env.close()
+
+
+def summarise(records: list[dict], env_id: str, policy: str, seed: int) -> dict:
+    n = len(records)
+    wins = sum(r["success"] for r in records)
+    stems = [r["stem_length_mm"] for r in records if r["stem_length_mm"] is not None]
+    times = [r["time_per_berry_s"] for r in records if r["success"] and r["time_per_berry_s"] is not None]
+
+    def stats(values):
+        return {"mean": float(np.mean(values)), "std": float(np.std(values))} if values else {"mean": None, "std": None}
+
+    return {
+        "env_id": env_id,
+        "policy": policy,
+        "episodes": n,
+        "seed": seed,
+        "success_rate": wins / n if n else 0.0,
+        "success_ci95": wilson_interval(wins, n),
+        "damage_free_success_rate": sum(r["damage_free_success"] for r in records) / n if n else 0.0,
+        "damage_free_success_ci95": wilson_interval(sum(r["damage_free_success"] for r in records), n),
+        "damage_rate": sum(r["damaged"] for r in records) / n if n else 0.0,
+        "wrong_berry_rate": sum(r["wrong"] for r in records) / n if n else 0.0,
+        "stem_length_mm": stats(stems),
+        "time_per_berry_s": stats(times),
+        "episodes_detail": records,
+    }
+
+
+def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: int = 1,
+             env_kwargs: dict | None = None, progress: bool = False) -> dict:
+    """Run ``policy`` for ``episodes`` episodes (seeds seed .. seed + episodes - 1) and summarise."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    env_kwargs = dict(env_kwargs or {})
+    seeds = list(range(seed, seed + episodes))
+    bar = _progress(episodes) if progress else None
+    records: list[dict] = []
+    if workers == 1:
+        env = gym.make(env_id, **env_kwargs)
+        try:
+            pol = make_policy(policy, env)
+            for s in seeds:
+                records.append(run_episode(env, pol, s))
+                if bar:
+                    bar.update(1)
+        finally:
+            env.close()
+    else:
+        n_chunks = min(len(seeds), workers * 4)
+        jobs = [_Job(policy, env_id, [int(s) for s in chunk], env_kwargs)
+                for chunk in np.array_split(np.array(seeds), n_chunks)]
+        ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+        with ctx.Pool(workers) as pool:
+            for chunk in pool.imap(_worker, jobs):
+                records.extend(chunk)
+                if bar:
+                    bar.update(len(chunk))
+    if bar:
+        bar.close()
+    records.sort(key=lambda r: r["seed"])
+    return summarise(records, env_id, policy, seed)
+
+
+def _progress(total: int):
+    try:
+        from tqdm import tqdm
+
+        return tqdm(total=total, unit="episode", leave=False)
+    except ImportError:  # pragma: no cover - tqdm is in the train extra
+        return None
+
+
+def markdown_table(results: list[dict]) -> str:
+    """The results as a Markdown table."""
+
+    def fmt(stat, digits=1):
+        return "-" if stat["mean"] is None else f"{stat['mean']:.{digits}f} +/- {stat['std']:.{digits}f}"
+
+    lines = [
+        "| env | policy | episodes | success [95 % CI] | damage-free success | damage | wrong berries | stem length [mm] | time per berry [s] |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in results:
+        lo, hi = r["success_ci95"]
+        lines.append(
+            f"| {r['env_id']} | {r['policy']} | {r['episodes']} | {r['success_rate']:.1%} [{lo:.1%}, {hi:.1%}] "
+            f"| {r['damage_free_success_rate']:.1%} | {r['damage_rate']:.1%} | {r['wrong_berry_rate']:.1%} "
+            f"| {fmt(r['stem_length_mm'])} | {fmt(r['time_per_berry_s'], 2)} |"
+        )
+    return "\n".join(lines)
+
+
+def write_json(result, path: str) -> None:
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(result, fh, indent=2)

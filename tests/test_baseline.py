@@ -1,0 +1,133 @@
+"""The paper's controller: its parts, its state machine, and a seeded pick."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import berry_env  # noqa: F401
+from baselines import PID, ControllerConfig, PaperController, Phase
+from berry_env.envs.pick_env import DEFAULT_OBS_SIZE, DISPLACEMENT_SCALE, DIAMETER_SCALE
+from berry_env.gripper import DEFAULT_GEOMETRY as G
+from berry_env.gripper import servo_angle_for_opening
+from berry_env.units import mm
+
+
+def test_pid_proportional_step_and_limit():
+    pid = PID(kp=2.0, ki=0.0, kd=0.0, dt=0.05, limit=0.1)
+    assert pid(0.01) == pytest.approx(0.02)
+    assert pid(1.0) == pytest.approx(0.1)  # saturated at the mount's speed
+    assert pid(-1.0) == pytest.approx(-0.1)
+
+
+def test_pid_integral_and_anti_windup():
+    pid = PID(kp=0.0, ki=10.0, kd=0.0, dt=0.1, limit=1.0)
+    outs = [pid(0.5) for _ in range(4)]
+    assert outs == pytest.approx([0.5, 1.0, 1.0, 1.0])
+    assert pid.integral == pytest.approx(0.1)  # stopped integrating once saturated
+    pid.reset()
+    assert pid(0.0) == 0.0
+
+
+def test_pid_derivative():
+    pid = PID(kp=0.0, ki=0.0, kd=1.0, dt=0.5, limit=10.0)
+    assert pid(0.0) == 0.0
+    assert pid(1.0) == pytest.approx(2.0)
+
+
+def test_pid_closed_loop_settles_like_the_paper():
+    """First-order plant (the mount follows the velocity) from the paper's 6.34 mm error."""
+    cfg = ControllerConfig.load()
+    pid = PID(cfg.kp_per_s, cfg.ki_per_s2, cfg.kd, 0.05, 0.1)
+    e, t, t15 = mm(6.34), 0.0, None
+    while e > mm(0.1) and t < 10:
+        e -= pid(e) * 0.05
+        t += 0.05
+        if t15 is None and e < mm(1.5):
+            t15 = t
+    assert 0.5 < t15 < 1.5 and 2.0 < t < 4.0
+
+
+def test_config_rejects_unknown_and_bad_settings(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown controller setting\(s\) \['kp'\]"):
+        ControllerConfig.load(kp=1.0)
+    with pytest.raises(ValueError, match="threshold_mm"):
+        ControllerConfig.load(threshold_mm=float("nan"))
+
+
+def _obs(disp=(0.0, 0.0, -0.08), diameter=0.03, servo=0.0, ir=(0.0, 0.0, 0.0)):
+    o = np.zeros(DEFAULT_OBS_SIZE, dtype=np.float32)
+    o[0:3] = ir
+    o[3] = servo / G.max_servo_angle
+    o[4:7] = np.asarray(disp) / DISPLACEMENT_SCALE
+    o[7] = diameter / DIAMETER_SCALE
+    return o
+
+
+def test_state_machine_transitions():
+    ctl = PaperController()
+    target = float(servo_angle_for_opening(0.015 + mm(6)))
+    # not centred, fingers closed: stays in APPROACH, opens the fingers, moves under the detection
+    a, _ = ctl.predict(_obs(disp=(0.004, 0.0, -0.08)))
+    assert ctl.phase() == Phase.APPROACH and a[0] < 0 and a[3] > -1 and a[4] < 0
+    # centred and open: SEARCH, lifting slowly
+    ctl.predict(_obs(servo=target))
+    assert ctl.phase() == Phase.SEARCH
+    a, _ = ctl.predict(_obs(servo=target))
+    assert a[2] == pytest.approx(ControllerConfig.load().search_speed_m_s / 0.1, rel=1e-5)
+    # lifted past the berry with nothing seen: give up and cut
+    a, _ = ctl.predict(_obs(servo=target, disp=(0.0, 0.0, -0.005)))
+    assert ctl.phase() == Phase.CUT and a[4] > 0.5
+
+
+def test_search_to_align_to_stem_to_cut_on_synthetic_readings():
+    ctl = PaperController()
+    ctl._states.clear()
+    ctl.reset(0)
+    st = ctl._states[0]
+    st.phase = Phase.SEARCH
+    target = float(servo_angle_for_opening(0.015 + mm(6)))
+    # a centred 29 mm section of a 30 mm berry seen by all three sensors at equal distance
+    from berry_env.gripper import finger_angle
+    from berry_env.perception import reflected_signal
+
+    theta = float(finger_angle(target))
+    ring = G.joint_circle_radius - G.ir_mount_distance * np.cos(theta)
+    mdp = (ring - 0.0145) / np.sin(theta)
+    counts = float(reflected_signal(mdp)) / 1023.0
+    ctl.predict(_obs(servo=target, ir=(counts, counts, counts)))
+    assert ctl.phase() == Phase.ALIGN
+    ctl.predict(_obs(servo=target, ir=(counts, counts, counts)))
+    assert ctl.phase() == Phase.STEM  # centred: under the 1.5 mm threshold at once
+    assert st.target_z > -0.08  # offset_z moves the gripper up
+    a, _ = ctl.predict(_obs(servo=target, disp=(0, 0, st.target_z)))
+    assert ctl.phase() == Phase.CUT and a[4] > 0.5
+
+
+def test_batch_predict_and_episode_start():
+    ctl = PaperController()
+    batch = np.stack([_obs(disp=(0.01, 0, -0.08)), _obs()])
+    actions, _ = ctl.predict(batch, episode_start=np.array([True, True]))
+    assert actions.shape == (2, 5) and actions.dtype == np.float32
+    assert ctl.phase(0) == Phase.APPROACH
+
+
+def test_seeded_run_on_isolated_berries_picks():
+    env = gym.make("berry_env/PickIsolated-v0")
+    ctl = PaperController()
+    try:
+        wins, stems = 0, []
+        for seed in range(5):
+            obs, _ = env.reset(seed=100 + seed)
+            ctl.reset(0)
+            for _ in range(300):
+                action, _ = ctl.predict(obs)
+                obs, _, term, trunc, info = env.step(action)
+                if term or trunc:
+                    break
+            wins += info["is_success"]
+            if info["target_cut"]:
+                stems.append(info["stem_length_mm"])
+        assert wins >= 4
+        assert abs(np.mean(stems) - 10.0) < 3.0
+    finally:
+        env.close()
