@@ -82,9 +82,13 @@ def load_sb3_model(path: str):
 def make_policy(spec: str, env):
     """``baseline``, ``random``, ``oracle``, or a path to an SB3 model zip."""
     if spec == "baseline":
+        inner = env.unwrapped
+        if env.action_space.shape == (7,):  # Harvest-v0
+            from baselines.harvest_controller import HarvestController
+
+            return _HarvestBaseline(inner)
         from baselines import PaperController
 
-        inner = env.unwrapped
         return PaperController(geometry=inner.geometry, ir_spec=inner.ir_spec, calibration=inner.world.calibration)
     if spec == "random":
         return RandomPolicy(env)
@@ -95,6 +99,26 @@ def make_policy(spec: str, env):
     if os.path.exists(spec) or os.path.exists(spec + ".zip"):
         return load_sb3_model(spec)
     raise ValueError(f"unknown policy {spec!r}: use one of {list(BUILTIN_POLICIES)} or a path to an SB3 model zip")
+
+
+class _HarvestBaseline:
+    """The Harvest controller, rebuilt each episode with that episode's container capacity."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.ctl = None
+
+    def reset(self, index: int = 0) -> None:
+        self.ctl = None
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        from baselines.harvest_controller import HarvestController
+
+        if self.ctl is None:
+            w = self.inner.world
+            self.ctl = HarvestController(geometry=self.inner.geometry, ir_spec=self.inner.ir_spec,
+                                         calibration=w.calibration, capacity=w.scene.container_capacity)
+        return self.ctl.predict(observation, state, None, deterministic)
 
 
 @dataclass

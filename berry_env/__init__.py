@@ -23,7 +23,12 @@ _PICK_SCENES = {
     "PickDense": "pick_dense",
 }
 
-ENV_IDS: tuple[str, ...] = tuple(f"berry_env/{name}-v0" for name in _PICK_SCENES)
+PICK_ENV_IDS: tuple[str, ...] = tuple(f"berry_env/{name}-v0" for name in _PICK_SCENES)
+HARVEST_ENV_ID = "berry_env/Harvest-v0"
+HARVEST_MAX_EPISODE_STEPS = 1800
+"""Env steps of 50 ms in a Harvest episode: 90 s of sim time."""
+
+ENV_IDS: tuple[str, ...] = (*PICK_ENV_IDS, HARVEST_ENV_ID)
 
 for _name, _scene in _PICK_SCENES.items():
     _id = f"berry_env/{_name}-v0"
@@ -35,4 +40,12 @@ for _name, _scene in _PICK_SCENES.items():
             kwargs={"scene": _scene},
         )
 
-__all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "__version__"]
+if HARVEST_ENV_ID not in gym.registry:
+    gym.register(
+        id=HARVEST_ENV_ID,
+        entry_point="berry_env.envs.harvest_env:HarvestEnv",
+        max_episode_steps=HARVEST_MAX_EPISODE_STEPS,
+        kwargs={"scene": "harvest"},
+    )
+
+__all__ = ["ENV_IDS", "HARVEST_ENV_ID", "MAX_EPISODE_STEPS", "PICK_ENV_IDS", "__version__"]

@@ -21,6 +21,8 @@ import yaml
 # "fraction" = a number in [0, 1], "number" = a finite number, "positive" = > 0,
 # "int" = an integer >= 0, "bool" = true/false
 SCENE_SCHEMA: dict[str, str] = {
+    "clusters": "irange",
+    "cluster_spacing_mm": "range",
     "neighbours": "irange",
     "neighbour_distance_mm": "range",
     "neighbour_height_mm": "range",
@@ -60,7 +62,7 @@ SENSOR_SCHEMA: dict[str, str] = {
     "calibration": "choice:measured,ideal",
 }
 
-SCENE_NAMES = ("pick_isolated", "pick_cluster", "pick_dense")
+SCENE_NAMES = ("pick_isolated", "pick_cluster", "pick_dense", "harvest")
 
 
 def config_dir() -> Path:

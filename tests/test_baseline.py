@@ -131,3 +131,25 @@ def test_seeded_run_on_isolated_berries_picks():
         assert abs(np.mean(stems) - 10.0) < 3.0
     finally:
         env.close()
+
+
+def test_harvest_controller_runs_a_row_end_to_end():
+    from baselines.harvest_controller import HarvestController
+
+    env = gym.make("berry_env/Harvest-v0")
+    try:
+        obs, info = env.reset(seed=1)
+        w = env.unwrapped.world
+        ctl = HarvestController(ir_spec=env.unwrapped.ir_spec, calibration=w.calibration,
+                                capacity=w.scene.container_capacity)
+        while True:
+            action, _ = ctl.predict(obs)
+            obs, _, term, trunc, info = env.step(action)
+            if term or trunc:
+                break
+        assert term and not trunc
+        assert info["berries_picked"] == info["targets"] >= 3
+        assert info["in_punnet"] >= info["targets"] - 1
+        assert 3.0 < info["picking_time_s"] / info["berries_picked"] < 15.0
+    finally:
+        env.close()

@@ -24,6 +24,7 @@ def test_ids_are_registered():
         "berry_env/PickIsolated-v0",
         "berry_env/PickCluster-v0",
         "berry_env/PickDense-v0",
+        "berry_env/Harvest-v0",
     )
     for env_id in berry_env.ENV_IDS:
         assert env_id in gym.registry
@@ -42,6 +43,8 @@ def _step_some(env, n, seed=3):
 def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id, obs_mode, make_env):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
+    if env_id == berry_env.HARVEST_ENV_ID and obs_mode != "default":
+        pytest.skip("Harvest-v0 has only the default observation")
     env = make_env(env_id, obs_mode=obs_mode)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -50,6 +53,15 @@ def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id, obs_mode, make
         _step_some(env, 25)
         check_env(env.unwrapped, skip_render_check=True)
         sb3_check_env(env.unwrapped, warn=True)
+
+
+def test_harvest_info_and_spaces(make_env):
+    env = make_env(berry_env.HARVEST_ENV_ID)
+    obs, info = env.reset(seed=0)
+    assert env.action_space.shape == (7,) and obs.shape == (15,)
+    assert info["targets"] >= 3 and info["berries_picked"] == 0
+    for key in ("in_punnet", "picking_time_s", "empty_time_s", "is_success", "sim_time_s"):
+        assert key in info
 
 
 def test_rgb_array_render(env_id, make_env):
@@ -63,6 +75,7 @@ def test_rgb_array_render(env_id, make_env):
     assert make_env(env_id).unwrapped.render_mode is None
 
 
+@pytest.mark.parametrize("env_id", berry_env.PICK_ENV_IDS)
 def test_info_on_every_step(env_id, make_env):
     env = make_env(env_id)
     _, info = env.reset(seed=0)
@@ -81,8 +94,9 @@ env = gym.make({env_id!r})
 obs, _ = env.reset(seed=11)
 rng = np.random.default_rng(5)
 h = hashlib.sha256(obs.tobytes())
+n = env.action_space.shape[0]
 for _ in range(60):
-    a = rng.uniform(-1, 1, 5).astype(np.float32); a[4] = -1
+    a = rng.uniform(-1, 1, n).astype(np.float32); a[4:] = -1
     obs, r, term, trunc, info = env.step(a)
     h.update(obs.tobytes()); h.update(np.float64(r).tobytes())
 print(h.hexdigest())
@@ -157,11 +171,13 @@ def test_pickles_by_rebuilding(make_env):
 
 
 def test_ten_thousand_random_steps_stay_finite_and_in_the_world(env_id, make_env):
+    # Harvest: 2000 steps (a random action empties the container, a 4 s trip, one step in four)
+    steps = 2_000 if env_id == berry_env.HARVEST_ENV_ID else 10_000
     env = make_env(env_id)
     env.reset(seed=123)
     env.action_space.seed(123)
     world = env.unwrapped.world
-    for i in range(10_000):
+    for i in range(steps):
         obs, reward, term, trunc, _ = env.step(env.action_space.sample())
         assert np.all(np.isfinite(obs)) and np.isfinite(reward)
         if i % 50 == 0 or term or trunc:

@@ -52,6 +52,8 @@ class SceneSpec:
     detection_occlusion_sigma: float
     diameter_sigma: float
     diameter_occlusion_sigma: float
+    cluster_heads: tuple[int, ...] = (0,)
+    """Index of each cluster's central berry."""
 
 
 def _uniform(rng: np.random.Generator, pair) -> float:
@@ -139,8 +141,8 @@ def _euler_to_matrix(euler) -> np.ndarray:
     )
 
 
-def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
-    """Draw one episode's scene from the validated scene config ``cfg``."""
+def _sample_cluster(cfg: dict, rng: np.random.Generator, x0: float, occupied: _Occupancy):
+    """One cluster: its target hanging at world x = ``x0``, the neighbours and leaves around it."""
     anchor_z = GUTTER_UNDERSIDE
 
     def berry(ripe: bool, x: float, y: float, calyx_z: float | None) -> BerrySpec:
@@ -156,9 +158,8 @@ def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
             tilt_azimuth=float(rng.uniform(0.0, 2.0 * math.pi)),
         )
 
-    target = berry(True, 0.0, 0.0, None)
+    target = berry(True, x0, 0.0, None)
     berries = [target]
-    occupied = _Occupancy()
     occupied.add(target)
     target_calyx_z = anchor_z - target.stem_length
     n_neighbours = int(rng.integers(cfg["neighbours"][0], cfg["neighbours"][1] + 1))
@@ -171,7 +172,7 @@ def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
             calyx_z = target_calyx_z + mm(_uniform(rng, cfg["neighbour_height_mm"]))
             if anchor_z - calyx_z < min_stem:
                 continue
-            cand = berry(ripe, dist * math.cos(ang), dist * math.sin(ang), calyx_z)
+            cand = berry(ripe, x0 + dist * math.cos(ang), dist * math.sin(ang), calyx_z)
             if occupied.berry_fits(cand):
                 berries.append(cand)
                 occupied.add(cand)
@@ -185,7 +186,7 @@ def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
             ang = float(rng.uniform(0.0, 2.0 * math.pi))
             z = shoulder[2] + mm(_uniform(rng, cfg["leaf_height_mm"]))
             leaf = LeafSpec(
-                centre=(dist * math.cos(ang), dist * math.sin(ang), z),
+                centre=(x0 + dist * math.cos(ang), dist * math.sin(ang), z),
                 size=mm(_uniform(rng, cfg["leaf_size_mm"])),
                 euler=(float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.6, 0.6)), float(rng.uniform(0, math.pi))),
             )
@@ -194,6 +195,25 @@ def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
             ):
                 leaves.append(leaf)
                 break
+    return berries, leaves
+
+
+def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
+    """Draw one episode's scene from the validated scene config ``cfg``: ``clusters`` clusters
+    along the row, ``cluster_spacing_mm`` apart, the first one's target at the world origin."""
+    occupied = _Occupancy()
+    berries: list[BerrySpec] = []
+    leaves: list[LeafSpec] = []
+    heads: list[int] = []
+    n_clusters = int(rng.integers(cfg["clusters"][0], cfg["clusters"][1] + 1))
+    x0 = 0.0
+    for k in range(n_clusters):
+        if k:
+            x0 += mm(_uniform(rng, cfg["cluster_spacing_mm"]))
+        heads.append(len(berries))
+        b, lv = _sample_cluster(cfg, rng, x0, occupied)
+        berries += b
+        leaves += lv
     off_r = mm(_uniform(rng, cfg["target_offset_mm"]))
     off_a = float(rng.uniform(0.0, 2.0 * math.pi))
     return SceneSpec(
@@ -211,4 +231,5 @@ def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
         detection_occlusion_sigma=mm(cfg["detection_occlusion_sigma_mm"]),
         diameter_sigma=mm(cfg["diameter_sigma_mm"]),
         diameter_occlusion_sigma=mm(cfg["diameter_occlusion_sigma_mm"]),
+        cluster_heads=tuple(heads),
     )

@@ -58,6 +58,13 @@ SETTLE_TIME = 0.6
 """[s] the cut sequence waits this long after the blades open for the berry to drop
 into the container (a 150 mm fall takes 0.18 s; the rest lets it come to rest)."""
 
+PUNNET_CENTRE = (-0.30, 0.0, 0.50)
+"""[m] where the punnet stands (the middle of its floor): at the start of the row, below the
+berries.  Ours."""
+
+PUNNET_SIZE = (0.18, 0.12, 0.05)
+"""[m] inside length, width and depth of the punnet: a 500 g retail punnet.  Ours."""
+
 FINGER_SETTLE_TIME = 0.1
 """[s] pause with the fingers closed before the cutter runs."""
 
@@ -81,6 +88,9 @@ class EpisodeState:
     cut: np.ndarray = field(init=False)
     in_container: np.ndarray = field(init=False)
     on_ground: np.ndarray = field(init=False)
+    landed: np.ndarray = field(init=False)
+    in_punnet: np.ndarray = field(init=False)
+    container_order: list = field(init=False)
     release_height: np.ndarray = field(init=False)
     stem_length_left: np.ndarray = field(init=False)
     max_press_force: np.ndarray = field(init=False)
@@ -91,6 +101,9 @@ class EpisodeState:
         self.cut = np.zeros(self.n, dtype=bool)
         self.in_container = np.zeros(self.n, dtype=bool)
         self.on_ground = np.zeros(self.n, dtype=bool)
+        self.landed = np.zeros(self.n, dtype=bool)
+        self.in_punnet = np.zeros(self.n, dtype=bool)
+        self.container_order: list[int] = []
         self.release_height = np.full(self.n, np.nan)
         self.stem_length_left = np.full(self.n, np.nan)
         self.max_press_force = np.zeros(self.n)
@@ -157,8 +170,9 @@ class BerryWorld:
         self.closed = False
 
     # ------------------------------------------------------------------ reset
-    def reset(self, scene: SceneSpec, rng: np.random.Generator) -> Detection:
-        """Rebuild the world for ``scene``; returns the camera's detection of the target."""
+    def reset(self, scene: SceneSpec, rng: np.random.Generator, punnet: bool = False) -> Detection:
+        """Rebuild the world for ``scene`` (with a punnet to empty the container into, if asked);
+        returns the camera's detection of the target (berry 0)."""
         c = self.client
         c.resetSimulation()
         c.setPhysicsEngineParameter(
@@ -183,6 +197,7 @@ class BerryWorld:
             0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=half), gutter_vis,
             [0.0, GUTTER_WIDTH / 2.0 + 0.01, GUTTER_UNDERSIDE + GUTTER_DEPTH / 2.0],
         )
+        self.punnet = self._build_punnet() if punnet else None
         self.berries = [build_berry(c, spec, self.materials, self.visual) for spec in scene.berries]
         # The ground collides with fruit only.  With the default filter the ground and the
         # gripper multibody (which never comes near it) cost 60 % of every step in Bullet 3.2.7
@@ -231,7 +246,36 @@ class BerryWorld:
             c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 1)
         return detection
 
-    def _detect(self, rng: np.random.Generator) -> Detection:
+    def _build_punnet(self) -> int:
+        """A static open tray at ``PUNNET_CENTRE`` (a compound of a floor and four walls)."""
+        c = self.client
+        (lx, ly, depth), t = PUNNET_SIZE, 0.003
+        halfs = [[lx / 2, ly / 2, t / 2], [t / 2, ly / 2, depth / 2], [t / 2, ly / 2, depth / 2],
+                 [lx / 2, t / 2, depth / 2], [lx / 2, t / 2, depth / 2]]
+        poss = [[0, 0, t / 2], [-lx / 2, 0, depth / 2], [lx / 2, 0, depth / 2], [0, -ly / 2, depth / 2],
+                [0, ly / 2, depth / 2]]
+        col = c.createCollisionShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs, collisionFramePositions=poss)
+        vis = -1
+        if self.visual:
+            vis = c.createVisualShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs, visualFramePositions=poss,
+                                           rgbaColors=[[0.2, 0.4, 0.8, 1.0]] * 5)
+        uid = c.createMultiBody(0.0, col, vis, list(PUNNET_CENTRE))
+        c.setCollisionFilterGroupMask(uid, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
+        return uid
+
+    def in_punnet(self, point: np.ndarray) -> bool:
+        """Whether a world point [m] lies inside the punnet."""
+        if self.punnet is None:
+            return False
+        rel = np.asarray(point) - np.asarray(PUNNET_CENTRE)
+        (lx, ly, depth) = PUNNET_SIZE
+        return bool(abs(rel[0]) < lx / 2 and abs(rel[1]) < ly / 2 and -0.005 < rel[2] < depth + 0.02)
+
+    def detect(self, rng: np.random.Generator, index: int = 0) -> Detection:
+        """The camera's detection of berry ``index`` (see ``_detect``)."""
+        return self._detect(rng, index)
+
+    def _detect(self, rng: np.random.Generator, index: int = 0) -> Detection:
         """The RGB-D detection of the target: truth plus an error that grows with occlusion.
 
         Occlusion is measured in the sim: rays from the camera to points spread
@@ -239,8 +283,8 @@ class BerryWorld:
         else is the hidden fraction.  Error std per axis = sigma + occlusion_sigma x hidden.
         """
         c, scene = self.client, self.scene
-        target = self.berries[0]
-        centre = self.fruit_shoulder_centre(0)
+        target = self.berries[index]
+        centre = self.fruit_shoulder_centre(index)
         cam = centre + CAMERA_OFFSET
         r = target.spec.shoulder_diameter / 2.0
         shape = target.spec.shape
@@ -338,26 +382,42 @@ class BerryWorld:
             self.state.damage_cause[i] = f"pressed with {force[i]:.2f} N"
 
     def _check_released(self) -> None:
-        """Falls: a released berry landing on the ground from too high is bruised;
-        one inside the container is counted."""
+        """Falls: a released berry landing on the ground or in the punnet from too high is
+        bruised; one inside the container is counted, and beyond the container's capacity
+        the latest ones are crushed (ours: the container holds 7-12 berries, paper Sec. II)."""
         st = self.state
         if not st.cut.any():
             return
         pos = self.mount_position()
         g = self.geometry
+        calyx_all, axis_all, _ = self.fruit_states()
+        hard = [self.ground] + ([self.punnet] if self.punnet is not None else [])
         for i in np.flatnonzero(st.cut):
-            calyx, axis = self.fruit_pose(i)
-            centre = calyx + axis * self.berries[i].spec.shape.length / 2.0
+            centre = calyx_all[i] + axis_all[i] * self.berries[i].spec.shape.length / 2.0
             rel = centre - pos
+            was_in = st.in_container[i]
             st.in_container[i] = bool(
                 math.hypot(rel[0], rel[1]) < g.container_radius and -g.container_height - 0.01 < rel[2] < 0.0
             )
-            if not st.on_ground[i] and self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=self.ground):
-                st.on_ground[i] = True
-                drop = st.release_height[i] - centre[2]
-                if drop > self.scene.drop_height and not st.damaged[i]:
-                    st.damaged[i] = True
-                    st.damage_cause[i] = f"dropped {drop:.2f} m onto the ground"
+            if was_in and not st.in_container[i]:
+                st.release_height[i] = centre[2]  # a new fall starts (the trapdoor opened)
+            st.in_punnet[i] = self.in_punnet(centre)
+            if not st.landed[i] and not st.in_container[i]:
+                for surface in hard:
+                    if self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=surface):
+                        st.landed[i] = True
+                        st.on_ground[i] = surface == self.ground
+                        drop = st.release_height[i] - centre[2]
+                        if drop > self.scene.drop_height and not st.damaged[i]:
+                            st.damaged[i] = True
+                            where = "the ground" if surface == self.ground else "the punnet"
+                            st.damage_cause[i] = f"dropped {drop:.2f} m onto {where}"
+                        break
+        order = [i for i in st.container_order if st.in_container[i]]
+        for i in order[self.scene.container_capacity:]:
+            if not st.damaged[i]:
+                st.damaged[i] = True
+                st.damage_cause[i] = "crushed in an overfull container"
 
     # ------------------------------------------------------------------ sensing
     def ir_sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -439,6 +499,7 @@ class BerryWorld:
             c.changeVisualShape(b.uid, 0, rgbaColor=[0, 0, 0, 0])
         st = self.state
         st.cut[i] = True
+        st.container_order.append(i)
         st.stem_length_left[i] = stem_left
         calyx, axis = self.fruit_pose(i)
         st.release_height[i] = (calyx + axis * b.spec.shape.length / 2.0)[2]

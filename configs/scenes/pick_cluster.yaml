@@ -1,5 +1,7 @@
 # berry_env/PickCluster-v0: the target with 2-4 neighbours, ripe and unripe.
 # Units are in the key names; every [low, high] is sampled uniformly unless noted.
+clusters: [1, 1]                  # clusters along the row (Harvest: several)
+cluster_spacing_mm: [120, 150]    # distance between neighbouring clusters' targets
 neighbours: [2, 4]                # berries besides the target (integers, inclusive)
 neighbour_distance_mm: [30, 55]   # horizontal distance of a neighbour's axis from the target's
 neighbour_height_mm: [-20, 20]    # vertical offset of a neighbour's calyx from the target's

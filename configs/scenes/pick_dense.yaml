@@ -1,5 +1,7 @@
 # berry_env/PickDense-v0: the target inside a dense cluster of 5-10 berries with leaves (the paper's failure case).
 # Units are in the key names; every [low, high] is sampled uniformly unless noted.
+clusters: [1, 1]                  # clusters along the row (Harvest: several)
+cluster_spacing_mm: [120, 150]    # distance between neighbouring clusters' targets
 neighbours: [4, 9]                # 5-10 berries in all with the target
 neighbour_distance_mm: [24, 45]   # horizontal distance of a neighbour's axis from the target's
 neighbour_height_mm: [-20, 20]    # vertical offset of a neighbour's calyx from the target's

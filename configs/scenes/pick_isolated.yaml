@@ -1,5 +1,7 @@
 # berry_env/PickIsolated-v0: one ripe berry alone (paper Table II setting).
 # Units are in the key names; every [low, high] is sampled uniformly unless noted.
+clusters: [1, 1]                  # clusters along the row (Harvest: several)
+cluster_spacing_mm: [120, 150]    # distance between neighbouring clusters' targets
 neighbours: [0, 0]                # berries besides the target (integers, inclusive)
 neighbour_distance_mm: [30, 60]   # horizontal distance of a neighbour's axis from the target's
 neighbour_height_mm: [-20, 20]    # vertical offset of a neighbour's calyx from the target's
