@@ -158,7 +158,8 @@ class PaperController:
             pid.reset()
 
     def phase(self, index: int = 0) -> Phase:
-        return self._states[index].phase
+        """The phase env ``index`` is in (APPROACH before its first step)."""
+        return self._states[index].phase if index < len(self._states) else Phase.APPROACH
 
     # ---------------------------------------------------------------- control
     def _new_pids(self) -> tuple[PID, PID]:

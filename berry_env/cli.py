@@ -191,6 +191,31 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    from agents.train import main as train_main
+
+    argv = ["--config", args.config]
+    if args.resume:
+        argv += ["--resume", args.resume]
+    if args.total_timesteps is not None:
+        argv += ["--total-timesteps", str(args.total_timesteps)]
+    if args.out:
+        argv += ["--out", args.out]
+    if args.no_progress:
+        argv += ["--no-progress"]
+    return train_main(argv)
+
+
+def _paper(args: argparse.Namespace) -> int:
+    """Reproduce the paper's experiments and write the report."""
+    from baselines.paper_experiments import run
+
+    res = run(args.out, args.episodes, args.seed, args.workers)
+    print((__import__("pathlib").Path(args.out) / "report.md").read_text())
+    del res
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="berry", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -219,6 +244,19 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", default=None, help="write the metrics (and every episode) to this JSON file")
     ev.add_argument("--env-kwargs", default=None, help='JSON dict of gym.make kwargs, e.g. \'{"neighbours": [8, 9]}\'')
     ev.set_defaults(func=_eval)
+    tr = sub.add_parser("train", help="train an SB3 policy from a YAML config (configs/train/*.yaml)")
+    tr.add_argument("--config", required=True)
+    tr.add_argument("--resume", default=None)
+    tr.add_argument("--total-timesteps", type=int, default=None)
+    tr.add_argument("--out", default=None)
+    tr.add_argument("--no-progress", action="store_true")
+    tr.set_defaults(func=_train)
+    pap = sub.add_parser("paper", help="reproduce the paper's experiments: report.md, PNG figures, paper.json")
+    pap.add_argument("--out", default="results/paper")
+    pap.add_argument("--episodes", type=int, default=50, help="episodes per statistical experiment")
+    pap.add_argument("--seed", type=int, default=0)
+    pap.add_argument("--workers", type=int, default=2)
+    pap.set_defaults(func=_paper)
     return parser
 
 

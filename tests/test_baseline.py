@@ -153,3 +153,52 @@ def test_harvest_controller_runs_a_row_end_to_end():
         assert 3.0 < info["picking_time_s"] / info["berries_picked"] < 15.0
     finally:
         env.close()
+
+
+def test_eval_with_two_workers_equals_one():
+    from agents.evaluation import evaluate
+
+    one = evaluate("baseline", "berry_env/PickCluster-v0", 4, seed=7, workers=1)
+    two = evaluate("baseline", "berry_env/PickCluster-v0", 4, seed=7, workers=2)
+    assert one == two
+    for key in ("env_id", "policy", "episodes", "seed", "success_rate", "success_ci95", "damage_free_success_rate",
+                "damage_rate", "wrong_berry_rate", "stem_length_mm", "time_per_berry_s"):
+        assert key in one
+    lo, hi = one["success_ci95"]
+    assert 0.0 <= lo <= one["success_rate"] <= hi <= 1.0
+
+
+def test_wilson_interval():
+    from agents.evaluation import wilson_interval
+
+    lo, hi = wilson_interval(27, 30)
+    assert lo == pytest.approx(0.7347, abs=1e-3) and hi == pytest.approx(0.9654, abs=1e-3)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+
+
+def test_berry_eval_cli_writes_json(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "eval.json"
+    subprocess.run([sys.executable, "-m", "berry_env.cli", "eval", "--policy", "random", "--env",
+                    "berry_env/PickIsolated-v0", "--episodes", "3", "--seed", "5", "--json", str(out)],
+                   check=True, capture_output=True)
+    data = json.loads(out.read_text())
+    assert data["episodes"] == 3 and data["seed"] == 5 and data["policy"] == "random"
+
+
+def test_berry_paper_reduced_produces_every_key(tmp_path):
+    from baselines.paper_experiments import run
+
+    res = run(tmp_path, episodes=2, seed=0, workers=1)
+    for key in ("fig4", "fig5", "diameter_error_mm", "pid_settle_s", "stem_length_mm", "isolated_success_by_offset",
+                "field_success", "time_per_berry_s"):
+        assert key in res, key
+    assert set(res["pid_settle_s"]) == {"1.5mm", "0.1mm"}
+    assert set(res["field_success"]) >= {"with_damage", "without_damage"}
+    assert set(res["time_per_berry_s"]) >= {"picking", "total"}
+    assert {"mean", "std"} <= set(res["diameter_error_mm"]) and {"mean", "std"} <= set(res["stem_length_mm"])
+    for name in ("report.md", "paper.json", "fig4_kinematics.png", "fig5_ir.png", "fig7_fig9.png"):
+        assert (tmp_path / name).is_file()
