@@ -79,6 +79,19 @@ def load_sb3_model(path: str):
     raise ValueError(f"{path!r} is not a stable-baselines3 model zip this evaluator can load ({'; '.join(errors)})")
 
 
+def model_config(path: str) -> dict:
+    """The training config saved beside a model: ``<name>.yaml`` next to ``<name>.zip``, or the
+    run folder's ``config.yaml`` (for ``best/best_model.zip`` and checkpoints); {} if none."""
+    import yaml
+    from pathlib import Path
+
+    p = Path(path if path.endswith(".zip") else path + ".zip")
+    for candidate in (p.with_suffix(".yaml"), p.parent / "config.yaml", p.parent.parent / "config.yaml"):
+        if candidate.is_file():
+            return yaml.safe_load(candidate.read_text()) or {}
+    return {}
+
+
 def make_policy(spec: str, env):
     """``baseline``, ``random``, ``oracle``, or a path to an SB3 model zip."""
     if spec == "baseline":
@@ -97,7 +110,13 @@ def make_policy(spec: str, env):
 
         return OraclePolicy(env)
     if os.path.exists(spec) or os.path.exists(spec + ".zip"):
-        return load_sb3_model(spec)
+        model = load_sb3_model(spec)
+        meta = model_config(spec)
+        if meta.get("residual"):
+            from agents.residual import ResidualAgent
+
+            return ResidualAgent(model, env, float(meta.get("residual_scale", 0.5)))
+        return model
     raise ValueError(f"unknown policy {spec!r}: use one of {list(BUILTIN_POLICIES)} or a path to an SB3 model zip")
 
 

@@ -3,10 +3,10 @@
 The learned policy does not replace the paper's controller; it corrects it.
 At each step the controller (``PaperController``, default observations only)
 proposes an action; the agent sees the observation, the controller's phase and
-its proposed action, and outputs a correction for the motion and servo
-commands (action 0-3), scaled by ``scale``.  The cut decision (action 4) stays
-the controller's.  This is what "trained for the alignment and swallowing
-phase" means here: the agent can move the gripper and set the opening
+its proposed action, and outputs a correction for the mount's motion
+(actions 0-2), scaled by ``scale``.  The opening (action 3) and the cut
+decision (action 4) stay the controller's.  This is what "trained for the
+alignment and swallowing phase" means here: the agent can move the gripper
 differently while the controller searches, aligns and swallows.
 
 ``ResidualWrapper`` is the env the agent trains in; ``ResidualAgent`` runs a
@@ -23,7 +23,7 @@ from baselines.paper_controller import PaperController, Phase
 
 N_PHASES = len(Phase)
 PICK_ACTION_SIZE = 5
-RESIDUAL_DIMS = 4  # motion x, y, z and servo; never the cut
+RESIDUAL_DIMS = 3  # motion x, y, z; never the opening or the cut
 
 
 def _controller_for(env) -> PaperController:
@@ -39,7 +39,7 @@ def augment(obs: np.ndarray, phase: Phase, base_action: np.ndarray) -> np.ndarra
 
 
 def combine(base_action: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
-    """The action sent to the env: the controller's plus the scaled correction on dims 0-3, clipped."""
+    """The action sent to the env: the controller's plus the scaled correction on dims 0-2, clipped."""
     out = np.array(base_action, dtype=np.float32)
     out[:RESIDUAL_DIMS] = np.clip(out[:RESIDUAL_DIMS] + scale * np.asarray(residual, dtype=np.float32)[:RESIDUAL_DIMS],
                                   -1.0, 1.0)

@@ -33,7 +33,7 @@ import berry_env  # noqa: F401
 TRAIN_KEYS = {
     "algo", "env_id", "env_kwargs", "n_envs", "vec_env", "seed", "eval_seed", "eval_episodes", "eval_freq",
     "total_timesteps", "checkpoint_freq", "residual", "residual_scale", "policy", "policy_kwargs", "hyperparams",
-    "out_dir", "device",
+    "out_dir", "device", "torch_threads",
 }
 REQUIRED = {"algo", "env_id", "total_timesteps", "seed", "eval_seed"}
 
@@ -91,12 +91,12 @@ def _algo(name: str):
     return table[name.lower()]
 
 
-def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None):
+def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None, force_subproc: bool = False):
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     fn = functools.partial(make_env, cfg["env_id"], cfg["env_kwargs"], cfg["residual"], cfg["residual_scale"])
-    cls = SubprocVecEnv if (cfg["vec_env"] == "subproc" and n_envs > 1) else DummyVecEnv
+    cls = SubprocVecEnv if (cfg["vec_env"] == "subproc" and (n_envs > 1 or force_subproc)) else DummyVecEnv
     return make_vec_env(fn, n_envs=n_envs, seed=seed, vec_env_cls=cls,
                         monitor_dir=str(monitor_dir) if monitor_dir else None,
                         monitor_kwargs={"info_keywords": ("is_success",)})
@@ -104,13 +104,17 @@ def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None):
 
 def train(cfg: dict, resume: str | None = None, progress_bar: bool = True) -> Path:
     """Train as the config says; returns the run folder."""
+    import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
 
+    # small MLPs: one thread is faster than two fighting the env workers for the 2 cores
+    torch.set_num_threads(cfg.get("torch_threads", 1))
     out = Path(cfg["out_dir"])
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
     env = build_vec_env(cfg, cfg["n_envs"], cfg["seed"], out / "monitor")
-    eval_env = build_vec_env({**cfg, "vec_env": "dummy"}, 1, cfg["eval_seed"], None)
+    # the same VecEnv class as training (SB3's EvalCallback warns otherwise)
+    eval_env = build_vec_env(cfg, 1, cfg["eval_seed"], None, force_subproc=cfg["n_envs"] > 1)
     algo = _algo(cfg["algo"])
     if resume:
         model = algo.load(resume, env=env, device=cfg["device"], tensorboard_log=str(out / "tb"))

@@ -191,6 +191,16 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from agents.bench import main as bench_main
+
+    argv = ["--episodes", str(args.episodes), "--seed", str(args.seed), "--workers", str(args.workers),
+            "--out", args.out]
+    for p in args.policy or []:
+        argv += ["--policy", p]
+    return bench_main(argv)
+
+
 def _train(args: argparse.Namespace) -> int:
     from agents.train import main as train_main
 
@@ -244,6 +254,15 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", default=None, help="write the metrics (and every episode) to this JSON file")
     ev.add_argument("--env-kwargs", default=None, help='JSON dict of gym.make kwargs, e.g. \'{"neighbours": [8, 9]}\'')
     ev.set_defaults(func=_eval)
+    from agents.bench import BENCH_SEED
+
+    be = sub.add_parser("bench", help="the main job: baseline vs shipped policies on the Pick envs (held-out seeds)")
+    be.add_argument("--episodes", type=int, default=50)
+    be.add_argument("--seed", type=int, default=BENCH_SEED)
+    be.add_argument("--workers", type=int, default=2)
+    be.add_argument("--out", default="results/bench")
+    be.add_argument("--policy", action="append", default=None, help="SB3 zip(s) to bench instead of the shipped ones")
+    be.set_defaults(func=_bench)
     tr = sub.add_parser("train", help="train an SB3 policy from a YAML config (configs/train/*.yaml)")
     tr.add_argument("--config", required=True)
     tr.add_argument("--resume", default=None)

@@ -22,4 +22,4 @@ if ! "$VENV/bin/python" -c "import torch" 2>/dev/null; then
         "${PIP[@]}" install "$TORCH_SPEC"
     fi
 fi
-"${PIP[@]}" install -e ".[train,test,render]"
+"${PIP[@]}" install -e ".[train,test,render,zoo,bench]"

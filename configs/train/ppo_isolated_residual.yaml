@@ -11,10 +11,11 @@ eval_freq: 20000          # env steps between evaluations
 checkpoint_freq: 50000
 total_timesteps: 100000
 residual: true
-residual_scale: 0.5
+residual_scale: 0.3       # correction at most 0.3 x search speed (30 mm/s)
 policy: MlpPolicy
 policy_kwargs:
   net_arch: [128, 128]
+  log_std_init: -1.5      # small corrections at first (std 0.22): start near the paper's controller
 hyperparams:
   n_steps: 1024           # per env
   batch_size: 256
@@ -24,5 +25,4 @@ hyperparams:
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  log_std_init: -1.0      # small corrections at first: start near the paper's controller
 out_dir: runs/ppo_isolated_residual

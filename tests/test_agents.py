@@ -1,0 +1,110 @@
+"""Training, resuming, rl-zoo3, the shipped policies and the benchmark."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import berry_env  # noqa: F401
+from agents.evaluation import evaluate, make_policy
+from agents.residual import ResidualAgent, ResidualWrapper
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _smoke_config(tmp_path, **extra):
+    cfg = {
+        "algo": "ppo", "env_id": "berry_env/PickIsolated-v0", "n_envs": 2, "vec_env": "subproc", "seed": 1,
+        "eval_seed": 900000, "eval_episodes": 2, "eval_freq": 1000, "checkpoint_freq": 1000,
+        "total_timesteps": 2048, "residual": True, "residual_scale": 0.3,
+        "policy_kwargs": {"net_arch": [32, 32]}, "hyperparams": {"n_steps": 256, "batch_size": 128, "n_epochs": 2},
+        "out_dir": str(tmp_path / "run"),
+    }
+    cfg.update(extra)
+    path = tmp_path / "smoke.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_training_smoke_saves_loads_evaluates_and_resumes(tmp_path):
+    from agents.train import load_config, train
+
+    cfg = load_config(_smoke_config(tmp_path))
+    run = train(cfg, progress_bar=False)
+    for name in ("model.zip", "config.yaml", "best/best_model.zip", "eval/evaluations.npz", "training.json"):
+        assert (run / name).is_file(), name
+    assert list((run / "checkpoints").glob("model_*_steps.zip"))
+    assert list((run / "tb").iterdir()) and list((run / "monitor").glob("*.monitor.csv"))
+    evals = np.load(run / "eval" / "evaluations.npz")
+    assert "successes" in evals.files  # EvalCallback logged is_success
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert saved["seed"] == 1 and saved["hyperparams"]["n_steps"] == 256
+    result = evaluate(str(run / "model.zip"), "berry_env/PickIsolated-v0", 2, seed=7)
+    assert result["episodes"] == 2
+    # resume from the last checkpoint
+    ckpt = sorted((run / "checkpoints").glob("model_*_steps.zip"))[-1]
+    cfg2 = dict(cfg, out_dir=str(tmp_path / "resumed"), total_timesteps=1024)
+    from stable_baselines3 import PPO
+
+    resumed = train(cfg2, resume=str(ckpt), progress_bar=False)
+    before = PPO.load(ckpt).num_timesteps
+    assert PPO.load(resumed / "model.zip").num_timesteps >= before + 1024
+
+
+def test_training_config_errors_name_the_key(tmp_path):
+    from agents.train import load_config
+
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['learning_rat'\]"):
+        load_config(_smoke_config(tmp_path, learning_rat=0.1))
+
+
+def test_residual_wrapper_and_agent_act_alike():
+    env = ResidualWrapper(gym.make("berry_env/PickIsolated-v0"), scale=0.3)
+    obs, _ = env.reset(seed=3)
+    assert env.observation_space.contains(obs) and env.action_space.shape == (3,)
+
+    class Zero:
+        def predict(self, o, deterministic=True):
+            return np.zeros(3, dtype=np.float32), None
+
+    plain = gym.make("berry_env/PickIsolated-v0")
+    agent = ResidualAgent(Zero(), plain, 0.3)
+    o2, _ = plain.reset(seed=3)
+    for _ in range(30):
+        a_agent, _ = agent.predict(o2)
+        obs, _, term, _, _ = env.step(np.zeros(3))
+        o2, _, term2, _, _ = plain.step(a_agent)
+        np.testing.assert_array_equal(obs[:13], o2)
+        if term:
+            break
+    with pytest.raises(ValueError, match="residual action"):
+        env.step(np.array([np.nan, 0, 0]))
+
+
+def test_rl_zoo3_trains_from_the_shipped_hyperparameters(tmp_path):
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "berry_env/PickIsolated-v0",
+           "--gym-packages", "berry_env", "-conf", str(ROOT / "configs" / "zoo" / "ppo.yml"), "-n", "512",
+           "--log-folder", str(tmp_path), "--eval-freq", "-1", "-params", "n_steps:256", "batch_size:128",
+           "n_epochs:1"]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=tmp_path)
+    assert list(tmp_path.glob("ppo/*/*.zip"))
+
+
+def test_bench_reduced_writes_table_and_plot(tmp_path):
+    from agents.bench import run
+
+    results = run(episodes=2, seed=2_000_000, workers=1, out=tmp_path, policies=[])
+    assert {r["env_id"] for r in results} == {"berry_env/PickIsolated-v0", "berry_env/PickCluster-v0",
+                                              "berry_env/PickDense-v0"}
+    assert (tmp_path / "bench.md").is_file() and (tmp_path / "bench.png").is_file()
+    assert "| berry_env/PickDense-v0 | baseline |" in (tmp_path / "bench.md").read_text()
+
+
+def test_make_policy_rejects_unknown():
+    env = gym.make("berry_env/PickIsolated-v0")
+    with pytest.raises(ValueError, match="unknown policy 'nope'"):
+        make_policy("nope", env)
