@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from berry_env.config import _load_yaml
 from berry_env.envs.pick_env import decode_observation
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import finger_angle, servo_angle_for_opening
@@ -69,8 +69,7 @@ class ControllerConfig:
     @classmethod
     def load(cls, path: str | Path = CONFIG_PATH, **overrides) -> ControllerConfig:
         """Read the YAML, apply keyword overrides; unknown keys are an error naming them."""
-        with open(path, encoding="utf-8") as fh:
-            values = yaml.safe_load(fh) or {}
+        values = dict(_load_yaml(Path(path)))
         values.update(overrides)
         valid = set(cls.__dataclass_fields__)
         unknown = sorted(set(values) - valid)

@@ -15,7 +15,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
+try:  # pyyaml when it is there (it comes with the train extra); a subset parser otherwise
+    import yaml
+except ImportError:  # pragma: no cover - exercised by tests through _parse_flat_yaml
+    yaml = None
 
 # key -> kind; "range" = [low, high] numbers, "irange" = [low, high] integers,
 # "fraction" = a number in [0, 1], "number" = a finite number, "positive" = > 0,
@@ -71,9 +74,50 @@ def config_dir() -> Path:
     return Path(str(resources.files("berry_env") / "configs"))
 
 
+def _parse_scalar(text: str):
+    t = text.strip()
+    if t in ("true", "True"):
+        return True
+    if t in ("false", "False"):
+        return False
+    if t in ("null", "~", ""):
+        return None
+    if len(t) >= 2 and t[0] == t[-1] and t[0] in "'\"":
+        return t[1:-1]
+    try:
+        return int(t)
+    except ValueError:
+        pass
+    try:
+        return float(t)
+    except ValueError:
+        return t
+
+
+def _parse_flat_yaml(text: str, where: str) -> dict:
+    """The YAML subset of berry_env's scene and sensor files: one ``key: value`` a line, values
+    scalars or flow lists ``[a, b]``, ``#`` comments.  So that ``berry_env`` needs no pyyaml."""
+    out: dict = {}
+    for n, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].rstrip()
+        if not line.strip():
+            continue
+        if line[0].isspace() or ":" not in line:
+            raise ValueError(f"{where}:{n}: only flat 'key: value' lines are supported without pyyaml: {raw!r}")
+        key, value = line.split(":", 1)
+        value = value.strip()
+        if value.startswith("[") and value.endswith("]"):
+            inner = value[1:-1].strip()
+            out[key.strip()] = [_parse_scalar(v) for v in inner.split(",")] if inner else []
+        else:
+            out[key.strip()] = _parse_scalar(value)
+    return out
+
+
 def _load_yaml(path: Path) -> dict:
     with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh) or {}
+        text = fh.read()
+    data = (yaml.safe_load(text) if yaml is not None else _parse_flat_yaml(text, str(path))) or {}
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
     return data

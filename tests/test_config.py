@@ -134,3 +134,23 @@ class TestActions:
         env.unwrapped.step(np.array([0, 0, 0, 0, 1.0]))
         with pytest.raises(RuntimeError, match="reset"):
             env.unwrapped.step(np.zeros(5))
+
+
+def test_configs_read_the_same_without_pyyaml():
+    import yaml
+
+    for path in sorted((config.config_dir() / "scenes").glob("*.yaml")) + [config.config_dir() / "sensors.yaml"]:
+        text = path.read_text()
+        assert config._parse_flat_yaml(text, str(path)) == yaml.safe_load(text), path
+
+
+def test_berry_env_imports_without_pyyaml():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['yaml'] = None\n"
+        "import gymnasium as gym, berry_env\n"
+        "env = gym.make('berry_env/PickDense-v0'); env.reset(seed=0); env.close()\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)

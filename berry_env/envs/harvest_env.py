@@ -92,7 +92,7 @@ class HarvestEnv(BerryPickEnv):
     def step(self, action):
         if self._episode_over:
             raise RuntimeError("the episode has ended (or reset() was never called): call reset() before step()")
-        a = self._validate_action(action, size=7)
+        a = self._validate_action(action)
         w = self.world
         t0 = w.sim_time
         terms = {}
@@ -129,17 +129,6 @@ class HarvestEnv(BerryPickEnv):
         return self._harvest_obs(), float(reward), bool(done), False, info
 
     # -------------------------------------------------------------- internals
-    def _validate_action(self, action, size: int = 7) -> np.ndarray:
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be {size} numbers, got {action!r}") from exc
-        if a.shape != (size,):
-            raise ValueError(f"action must have shape ({size},), got shape {a.shape}: {action!r}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {action!r} (NaN or Inf at index {np.flatnonzero(~np.isfinite(a)).tolist()})")
-        return np.clip(a, -1.0, 1.0)
-
     def drop_point(self) -> np.ndarray:
         """[m] the gripper origin's position for emptying over the punnet."""
         g = self.geometry

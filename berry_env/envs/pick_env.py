@@ -242,12 +242,14 @@ class BerryPickEnv(gym.Env, EzPickle):
 
     # -------------------------------------------------------------- internals
     def _validate_action(self, action) -> np.ndarray:
+        """The action as float64, clipped to the box; ValueError for a wrong shape, NaN or Inf."""
+        size = self.action_space.shape[0]
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be 5 numbers, got {action!r}") from exc
-        if a.shape != (5,):
-            raise ValueError(f"action must have shape (5,), got shape {a.shape}: {action!r}")
+            raise ValueError(f"action must be {size} numbers, got {action!r}") from exc
+        if a.shape != (size,):
+            raise ValueError(f"action must have shape ({size},), got shape {a.shape}: {action!r}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {action!r} (NaN or Inf at index {np.flatnonzero(~np.isfinite(a)).tolist()})")
         return np.clip(a, -1.0, 1.0)
