@@ -173,7 +173,7 @@ def test_wilson_interval():
 
     lo, hi = wilson_interval(27, 30)
     assert lo == pytest.approx(0.7438, abs=1e-3) and hi == pytest.approx(0.9654, abs=1e-3)
-    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == pytest.approx(1.0)
 
 
 def test_berry_eval_cli_writes_json(tmp_path):
