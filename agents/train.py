@@ -11,7 +11,8 @@ saved beside the model as ``config.yaml``.  The run folder gets:
 
 Training envs are seeded ``seed, seed + 1, ...`` (one per worker, each
 continuing its own RNG), the evaluation env ``eval_seed`` (far from the
-training seeds: held out).  Workers are ``SubprocVecEnv`` processes started by
+training seeds: held out), re-seeded before every evaluation so that each
+evaluation replays the same episodes.  Workers are ``SubprocVecEnv`` processes started by
 ``forkserver`` (SB3's default), built from ``gym.make`` of the registered id.
 ``--resume CHECKPOINT.zip`` continues a run from a checkpoint.
 """
@@ -102,10 +103,25 @@ def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None, f
                         monitor_kwargs={"info_keywords": ("is_success",)})
 
 
+def _seeded_eval_callback(eval_seed: int, **kwargs):
+    """SB3's EvalCallback, but every evaluation replays the same held-out episodes (seeds from
+    ``eval_seed``): the stock one continues the eval env's RNG, so each evaluation sees other
+    episodes and the best model is picked on noise as much as on skill."""
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    class SeededEvalCallback(EvalCallback):
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(eval_seed)
+            return super()._on_step()
+
+    return SeededEvalCallback(**kwargs)
+
+
 def train(cfg: dict, resume: str | None = None, progress_bar: bool = True) -> Path:
     """Train as the config says; returns the run folder."""
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
     # small MLPs: one thread is faster than two fighting the env workers for the 2 cores
     torch.set_num_threads(cfg.get("torch_threads", 1))
@@ -126,8 +142,9 @@ def train(cfg: dict, resume: str | None = None, progress_bar: bool = True) -> Pa
     callbacks = CallbackList([
         CheckpointCallback(save_freq=max(cfg["checkpoint_freq"] // per_env, 1), save_path=str(out / "checkpoints"),
                            name_prefix="model"),
-        EvalCallback(eval_env, n_eval_episodes=cfg["eval_episodes"], eval_freq=max(cfg["eval_freq"] // per_env, 1),
-                     best_model_save_path=str(out / "best"), log_path=str(out / "eval"), deterministic=True),
+        _seeded_eval_callback(cfg["eval_seed"], eval_env=eval_env, n_eval_episodes=cfg["eval_episodes"],
+                              eval_freq=max(cfg["eval_freq"] // per_env, 1), best_model_save_path=str(out / "best"),
+                              log_path=str(out / "eval"), deterministic=True),
     ])
     t0 = time.time()
     model.learn(total_timesteps=cfg["total_timesteps"], callback=callbacks, progress_bar=progress_bar,

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from berry_env.config import _load_yaml
+from berry_env.config import _load_yaml, config_dir
 from berry_env.envs.pick_env import decode_observation
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import finger_angle, servo_angle_for_opening
@@ -35,7 +35,8 @@ from berry_env.sim.specs import MountSpec, SimSpec
 from berry_env.sim.world import CALIBRATION_SEED
 from berry_env.units import mm
 
-CONFIG_PATH = Path(__file__).resolve().parent.parent / "configs" / "baseline.yaml"
+CONFIG_PATH = config_dir() / "baseline.yaml"
+"""``configs/baseline.yaml`` (shipped inside the package as ``berry_env/configs/baseline.yaml``)."""
 
 
 class Phase(enum.IntEnum):
