@@ -120,7 +120,7 @@ def _episodes(args: argparse.Namespace) -> int:
 
     print("| env | policy | episodes | success | mean sim time [s] |")
     print("|---|---|---:|---:|---:|")
-    for env_id in berry_env.ENV_IDS:
+    for env_id in berry_env.PICK_ENV_IDS:
         for name in ("oracle", "random"):
             env = gym.make(env_id)
             env.action_space.seed(args.seed)

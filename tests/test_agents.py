@@ -108,3 +108,11 @@ def test_make_policy_rejects_unknown():
     env = gym.make("berry_env/PickIsolated-v0")
     with pytest.raises(ValueError, match="unknown policy 'nope'"):
         make_policy("nope", env)
+
+
+def test_shipped_dense_policy_on_fixed_seeds():
+    """The shipped PickDense policy, on 10 fixed held-out seeds: 7 damage-free picks (measured when it
+    was shipped; the simulation is deterministic, so a change here means the policy or the env changed)."""
+    policy = ROOT / "agents" / "policies" / "ppo_dense_residual.zip"
+    result = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1)
+    assert sum(e["damage_free_success"] for e in result["episodes_detail"]) >= 7

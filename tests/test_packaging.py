@@ -17,3 +17,13 @@ def test_three_packages_import():
     import agents  # noqa: F401
     import baselines  # noqa: F401
     import berry_env  # noqa: F401
+
+
+def test_berry_command_runs_the_demo_parts(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "berry_env.cli", "episodes", "--episodes", "1"],
+                         check=True, capture_output=True, text=True).stdout
+    assert "| berry_env/PickDense-v0 | oracle | 1 |" in out
+    gif = tmp_path / "ep.gif"
+    subprocess.run([sys.executable, "-m", "berry_env.cli", "record", "--env", "berry_env/PickIsolated-v0",
+                    "--out", str(gif), "--max-steps", "5"], check=True, capture_output=True)
+    assert gif.stat().st_size > 1000
