@@ -97,8 +97,6 @@ def make_policy(spec: str, env):
     if spec == "baseline":
         inner = env.unwrapped
         if env.action_space.shape == (7,):  # Harvest-v0
-            from baselines.harvest_controller import HarvestController
-
             return _HarvestBaseline(inner)
         from baselines import PaperController
 

@@ -19,7 +19,6 @@ import numpy as np
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from berry_env.berry import BerryShape
     from berry_env.gripper import DEFAULT_GEOMETRY as G
     from berry_env.gripper import cutter_angle, finger_angle, opening_radius, servo_angle_for_opening
     from berry_env.perception import (
@@ -65,7 +64,6 @@ def _demo(args: argparse.Namespace) -> int:
     print("|---:|---|---|---:|---:|")
     for _ in range(args.berries):
         dmax = rng.uniform(mm(22), mm(45))
-        shape = BerryShape(dmax)
         opening = min(dmax / 2 + mm(6), G.max_opening_radius)
         theta = finger_angle(servo_angle_for_opening(opening))
         ring = G.joint_circle_radius - G.ir_mount_distance * math.cos(theta)
@@ -93,7 +91,6 @@ def _demo(args: argparse.Namespace) -> int:
             f"{to_mm(estimate.offset_y):5.2f}) | {to_mm(estimate.diameter):5.2f} (true {to_mm(section):5.2f}) "
             f"| {to_mm(oz):6.2f} |"
         )
-        del shape
     print("\n## Pick episodes (oracle: privileged scripted reference; random: uniform actions)\n")
     args.episodes = args.episodes_per_env
     return _episodes(args)
@@ -220,9 +217,10 @@ def _paper(args: argparse.Namespace) -> int:
     """Reproduce the paper's experiments and write the report."""
     from baselines.paper_experiments import run
 
-    res = run(args.out, args.episodes, args.seed, args.workers)
-    print((__import__("pathlib").Path(args.out) / "report.md").read_text())
-    del res
+    from pathlib import Path
+
+    run(args.out, args.episodes, args.seed, args.workers)
+    print((Path(args.out) / "report.md").read_text())
     return 0
 
 

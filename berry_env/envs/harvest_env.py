@@ -87,7 +87,7 @@ class HarvestEnv(BerryPickEnv):
         self.picking_time = 0.0
         self.empty_time = 0.0
         self._ir_counts, self._ir_dist, _ = w.ir_sample(self.np_random)
-        return self._harvest_obs(), self._harvest_info({})
+        return self._harvest_obs(), self._harvest_info()
 
     def step(self, action):
         if self._episode_over:
@@ -95,7 +95,6 @@ class HarvestEnv(BerryPickEnv):
         a = self._validate_action(action)
         w = self.world
         t0 = w.sim_time
-        terms = {}
         if a[6] > CUT_THRESHOLD:
             self._run_empty_sequence()
             self.empty_time += w.sim_time - t0
@@ -112,7 +111,7 @@ class HarvestEnv(BerryPickEnv):
             if self.current < len(self.targets):
                 self.picking_time += w.sim_time - t0
         self._ir_counts, self._ir_dist, _ = w.ir_sample(self.np_random)
-        info = self._harvest_info(terms)
+        info = self._harvest_info()
         done = self.current >= len(self.targets) and not w.state.in_container.any()
         damaged_now = len(info["damaged"])
         reward = 0.0
@@ -167,7 +166,7 @@ class HarvestEnv(BerryPickEnv):
     def _state_bounds(self):
         return self._base_space.low, self._base_space.high
 
-    def _harvest_info(self, terms: dict) -> dict:
+    def _harvest_info(self) -> dict:
         st = self.world.state
         targets = np.array(self.targets, dtype=int)
         unripe = np.array([not b.spec.ripe for b in self.world.berries])

@@ -289,7 +289,7 @@ class GripperBody:
         servo_key = (self.servo_angle, self._finger_torque, self.trapdoor_open)
         if servo_key != self._sent_servo:
             q = self.finger_q_of_servo(self.servo_angle)
-            beta = self.geometry.cutter_ratio * max(-self.servo_angle, 0.0)  # Fig. 4, as in cutter_angle
+            beta = float(cutter_angle(self.servo_angle, self.geometry))
             for link, torque in zip(FINGER_LINKS, self._finger_torque):
                 c.setJointMotorControl2(
                     self.uid, link, c.POSITION_CONTROL, targetPosition=q, force=torque,

@@ -286,7 +286,6 @@ class BerryWorld:
         target = self.berries[index]
         centre = self.fruit_shoulder_centre(index)
         cam = centre + CAMERA_OFFSET
-        r = target.spec.shoulder_diameter / 2.0
         shape = target.spec.shape
         # points on the visible side: a grid over the projected silhouette
         u = np.linspace(-0.8, 0.8, 8)
@@ -309,7 +308,6 @@ class BerryWorld:
         d_sigma = scene.diameter_sigma + scene.diameter_occlusion_sigma * occlusion
         det_centre = centre + rng.normal(0.0, sigma, 3)
         det_diameter = float(target.spec.shoulder_diameter + rng.normal(0.0, d_sigma))
-        del r
         return Detection(det_centre, det_diameter, occlusion)
 
     # ----------------------------------------------------------------- reading
