@@ -92,15 +92,21 @@ def model_config(path: str) -> dict:
     return {}
 
 
-def make_policy(spec: str, env):
-    """``baseline``, ``random``, ``oracle``, or a path to an SB3 model zip."""
+def make_policy(spec: str, env, controller_overrides: dict | None = None):
+    """``baseline``, ``random``, ``oracle``, or a path to an SB3 model zip.
+
+    ``controller_overrides`` are settings of ``configs/baseline.yaml`` for the baseline (e.g.
+    ``{"target_x_mm": 4.0}``)."""
+    if controller_overrides and spec != "baseline":
+        raise ValueError(f"controller_overrides apply to the baseline only, not to {spec!r}")
     if spec == "baseline":
         inner = env.unwrapped
         if env.action_space.shape == (7,):  # Harvest-v0
-            return _HarvestBaseline(inner)
-        from baselines import PaperController
+            return _HarvestBaseline(inner, controller_overrides)
+        from baselines import ControllerConfig, PaperController
 
-        return PaperController(geometry=inner.geometry, ir_spec=inner.ir_spec, calibration=inner.world.calibration)
+        return PaperController(ControllerConfig.load(**(controller_overrides or {})), geometry=inner.geometry,
+                               ir_spec=inner.ir_spec, calibration=inner.world.calibration)
     if spec == "random":
         return RandomPolicy(env)
     if spec == "oracle":
@@ -121,19 +127,22 @@ def make_policy(spec: str, env):
 class _HarvestBaseline:
     """The Harvest controller, rebuilt each episode with that episode's container capacity."""
 
-    def __init__(self, inner) -> None:
+    def __init__(self, inner, controller_overrides: dict | None = None) -> None:
         self.inner = inner
+        self.overrides = controller_overrides or {}
         self.ctl = None
 
     def reset(self, index: int = 0) -> None:
         self.ctl = None
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        from baselines import ControllerConfig
         from baselines.harvest_controller import HarvestController
 
         if self.ctl is None:
             w = self.inner.world
-            self.ctl = HarvestController(geometry=self.inner.geometry, ir_spec=self.inner.ir_spec,
+            self.ctl = HarvestController(ControllerConfig.load(**self.overrides), geometry=self.inner.geometry,
+                                         ir_spec=self.inner.ir_spec,
                                          calibration=w.calibration, capacity=w.scene.container_capacity)
         return self.ctl.predict(observation, state, None, deterministic)
 
@@ -144,6 +153,7 @@ class _Job:
     env_id: str
     seeds: list[int]
     env_kwargs: dict
+    controller_overrides: dict
 
 
 def run_episode(env, policy, seed: int) -> dict:
@@ -182,7 +192,7 @@ def run_episode(env, policy, seed: int) -> dict:
 def _worker(job: _Job) -> list[dict]:
     env = gym.make(job.env_id, **job.env_kwargs)
     try:
-        policy = make_policy(job.policy, env)
+        policy = make_policy(job.policy, env, job.controller_overrides)
         return [run_episode(env, policy, s) for s in job.seeds]
     finally:
         env.close()
@@ -215,7 +225,7 @@ def summarise(records: list[dict], env_id: str, policy: str, seed: int) -> dict:
 
 
 def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: int = 1,
-             env_kwargs: dict | None = None, progress: bool = False) -> dict:
+             env_kwargs: dict | None = None, progress: bool = False, controller_overrides: dict | None = None) -> dict:
     """Run ``policy`` for ``episodes`` episodes (seeds seed .. seed + episodes - 1) and summarise."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -228,7 +238,7 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
     if workers == 1:
         env = gym.make(env_id, **env_kwargs)
         try:
-            pol = make_policy(policy, env)
+            pol = make_policy(policy, env, controller_overrides)
             for s in seeds:
                 records.append(run_episode(env, pol, s))
                 if bar:
@@ -237,7 +247,7 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
             env.close()
     else:
         n_chunks = min(len(seeds), workers * 4)
-        jobs = [_Job(policy, env_id, [int(s) for s in chunk], env_kwargs)
+        jobs = [_Job(policy, env_id, [int(s) for s in chunk], env_kwargs, dict(controller_overrides or {}))
                 for chunk in np.array_split(np.array(seeds), n_chunks)]
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ctx.Pool(workers) as pool:

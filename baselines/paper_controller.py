@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from berry_env.config import _load_yaml, config_dir
+from berry_env.config import _load_yaml, config_dir, require_finite_numbers
 from berry_env.envs.pick_env import decode_observation
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import finger_angle, servo_angle_for_opening
@@ -49,23 +49,24 @@ class Phase(enum.IntEnum):
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Gains, speeds and thresholds (``configs/baseline.yaml``; mm at this edge, SI inside)."""
+    """Gains, speeds and thresholds.  Their one home is ``configs/baseline.yaml`` (mm at this
+    edge, SI inside); build it with ``ControllerConfig.load(**overrides)``."""
 
-    opening_margin_mm: float = 6.0
-    centre_tolerance_mm: float = 1.0
-    search_speed_m_s: float = 0.03
-    swallow_fraction: float = 0.6
-    search_limit_mm: float = 10.0
-    kp_per_s: float = 1.5
-    ki_per_s2: float = 0.0
-    kd: float = 0.0
-    target_x_mm: float = 0.0
-    target_y_mm: float = 0.0
-    threshold_mm: float = 1.5
-    align_timeout_s: float = 5.0
-    stem_length_mm: float = 10.0
-    z_gain_per_s: float = 4.0
-    z_tolerance_mm: float = 0.5
+    opening_margin_mm: float
+    centre_tolerance_mm: float
+    search_speed_m_s: float
+    swallow_fraction: float
+    search_limit_mm: float
+    kp_per_s: float
+    ki_per_s2: float
+    kd: float
+    target_x_mm: float
+    target_y_mm: float
+    threshold_mm: float
+    align_timeout_s: float
+    stem_length_mm: float
+    z_gain_per_s: float
+    z_tolerance_mm: float
 
     @classmethod
     def load(cls, path: str | Path = CONFIG_PATH, **overrides) -> ControllerConfig:
@@ -76,9 +77,10 @@ class ControllerConfig:
         unknown = sorted(set(values) - valid)
         if unknown:
             raise ValueError(f"unknown controller setting(s) {unknown}; valid: {sorted(valid)}")
-        for k, v in values.items():
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
-                raise ValueError(f"controller setting {k} must be a finite number, got {v!r}")
+        missing = sorted(valid - set(values))
+        if missing:
+            raise ValueError(f"{path}: missing controller setting(s) {missing}")
+        require_finite_numbers(values, "controller setting")
         return cls(**values)
 
 

@@ -188,7 +188,8 @@ def run(out_dir: str | Path, episodes: int = 50, seed: int = 0, workers: int = 1
         if off == 0:
             r = iso
         else:
-            r = _evaluate_with(evaluate, episodes, seed, workers, target_x_mm=float(off))
+            r = evaluate("baseline", "berry_env/PickIsolated-v0", episodes, seed, workers,
+                         controller_overrides={"target_x_mm": float(off)})
         by_offset[str(off)] = r["success_rate"]
     res["isolated_success_by_offset"] = by_offset
     dense = evaluate("baseline", "berry_env/PickDense-v0", episodes, seed, workers)
@@ -206,25 +207,6 @@ def run(out_dir: str | Path, episodes: int = 50, seed: int = 0, workers: int = 1
     _figures(out_dir, res, fig7, fig9)
     _report(out_dir, res)
     return res
-
-
-def _evaluate_with(evaluate, episodes, seed, workers, **controller):
-    """The baseline on PickIsolated-v0 with another cutting position (Table II)."""
-    from agents import evaluation
-
-    original = evaluation.make_policy
-
-    def patched(spec, env):
-        pol = original(spec, env)
-        pol.config = ControllerConfig.load(**controller)
-        return pol
-
-    evaluation.make_policy = patched
-    try:
-        # workers would not see the patch: run in this process
-        return evaluate("baseline", "berry_env/PickIsolated-v0", episodes, seed, 1)
-    finally:
-        evaluation.make_policy = original
 
 
 def _figures(out_dir: Path, res: dict, fig7: dict, fig9: dict) -> None:

@@ -97,16 +97,13 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _make_policy(name: str, env):
-    if name == "random":
-        class _Random:
-            def predict(self, observation, state=None, episode_start=None, deterministic=True):
-                return env.action_space.sample(), state
-        return _Random()
-    if name == "oracle":
-        from berry_env.oracle import OraclePolicy
+    """A policy for ``berry episodes``/``record``: the evaluator's (the random one is seeded once,
+    through the env's action space, by the caller)."""
+    from agents.evaluation import BUILTIN_POLICIES, make_policy
 
-        return OraclePolicy(env)
-    raise ValueError(f"unknown policy {name!r}; choose 'random' or 'oracle'")
+    if name not in BUILTIN_POLICIES and not name.endswith(".zip"):
+        raise ValueError(f"unknown policy {name!r}; choose one of {list(BUILTIN_POLICIES)} or an SB3 zip")
+    return make_policy(name, env)
 
 
 def _episodes(args: argparse.Namespace) -> int:
@@ -238,7 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     episodes.set_defaults(func=_episodes)
     rec = sub.add_parser("record", help="save one episode as a GIF or MP4")
     rec.add_argument("--env", default="berry_env/PickDense-v0")
-    rec.add_argument("--policy", default="oracle", help="random or oracle (privileged scripted reference)")
+    rec.add_argument("--policy", default="oracle",
+                     help="oracle (privileged scripted reference), baseline, random, or an SB3 zip")
     rec.add_argument("--seed", type=int, default=0)
     rec.add_argument("--max-steps", type=int, default=300)
     rec.add_argument("--out", default="episode.gif")

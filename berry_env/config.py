@@ -166,6 +166,13 @@ def _check_value(key: str, kind: str, value: Any, where: str) -> Any:
     raise AssertionError(kind)
 
 
+def require_finite_numbers(values: dict, what: str) -> None:
+    """ValueError naming the first entry of ``values`` that is not a finite number (bools excluded)."""
+    for name, value in values.items():
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
+            raise ValueError(f"{what} {name} must be a finite number, got {value!r}")
+
+
 def validate(values: dict, schema: dict[str, str], where: str, complete: bool) -> dict:
     """Check keys and values against ``schema``; with ``complete`` every key must be present."""
     if not isinstance(values, dict):

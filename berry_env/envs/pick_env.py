@@ -53,7 +53,7 @@ from gymnasium.utils import EzPickle
 
 from berry_env import config as cfgmod
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
-from berry_env.perception.ir_sensor import IRSensorSpec
+from berry_env.perception.ir_sensor import DEFAULT_IR_SPEC, IRSensorSpec
 from berry_env.sim.scene import sample_scene
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 from berry_env.sim.world import FINGER_SETTLE_TIME, SETTLE_TIME, BerryWorld
@@ -82,6 +82,9 @@ _CONSTRUCTOR_KWARGS = (
 )
 
 
+_DEFAULT_MOUNT = MountSpec()
+
+
 def decode_observation(obs, ir_spec: IRSensorSpec | None = None, geometry: GripperGeometry = DEFAULT_GEOMETRY) -> dict:
     """The default observation vector (the first 13 values) in SI units, as a controller reads it.
 
@@ -90,13 +93,13 @@ def decode_observation(obs, ir_spec: IRSensorSpec | None = None, geometry: Gripp
     ``mount_velocity`` (3, [m/s]), ``cut_done`` (bool) and ``elapsed`` (fraction of the time limit).
     """
     o = np.asarray(obs, dtype=np.float64)
-    full_scale = (ir_spec or IRSensorSpec()).adc_full_scale
+    full_scale = (ir_spec or DEFAULT_IR_SPEC).adc_full_scale
     return {
         "ir_counts": o[0:3] * full_scale,
         "servo_angle": float(o[3]) * geometry.max_servo_angle,
         "displacement": o[4:7] * DISPLACEMENT_SCALE,
         "detected_diameter": float(o[7]) * DIAMETER_SCALE,
-        "mount_velocity": o[8:11] * MountSpec().search_speed,
+        "mount_velocity": o[8:11] * _DEFAULT_MOUNT.search_speed,
         "cut_done": bool(o[11] > 0.5),
         "elapsed": float(o[12]),
     }

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from berry_env.config import require_finite_numbers
+
 
 REWARD_TERMS = ("alignment", "swallow", "neighbours", "damage", "time", "outcome")
 
@@ -44,9 +46,7 @@ class RewardWeights:
     failure_weight: float = 2.0
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
-                raise ValueError(f"reward weight {name} must be a finite number, got {value!r}")
+        require_finite_numbers(self.__dict__, "reward weight")
 
 
 def inside_ring_all(world) -> np.ndarray:
