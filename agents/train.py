@@ -15,14 +15,26 @@ training seeds: held out), re-seeded before every evaluation so that each
 evaluation replays the same episodes.  Workers are ``SubprocVecEnv`` processes started by
 ``forkserver`` (SB3's default), built from ``gym.make`` of the registered id.
 ``--resume CHECKPOINT.zip`` continues a run from a checkpoint.
+
+If a worker process dies during training (killed, out of memory, a segfault in the
+simulator, an exception in the env), SB3 only sees a broken pipe (``EOFError``,
+``BrokenPipeError``, ``ConnectionResetError``); :func:`train` turns that into a
+:class:`WorkerCrashedError` that names the dead worker(s) and how they died, the
+timestep reached, the last checkpoint and the command that resumes from it, after
+closing the other workers and flushing the TensorBoard log.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
+import multiprocessing.connection
+import shlex
 import shutil
+import signal
+import sys
 import time
 from pathlib import Path
 
@@ -37,6 +49,20 @@ TRAIN_KEYS = {
     "out_dir", "device", "torch_threads",
 }
 REQUIRED = {"algo", "env_id", "total_timesteps", "seed", "eval_seed"}
+
+
+class WorkerCrashedError(RuntimeError):
+    """A ``SubprocVecEnv`` worker died during training.  ``dead`` lists ``(label, pid, exitcode)``;
+    ``timestep`` is the model's step count when it was noticed; ``checkpoint`` the last one saved
+    (``None`` if none); ``resume_command`` the ``berry train`` command line that continues the run."""
+
+    def __init__(self, message: str, dead: list, timestep: int, checkpoint: Path | None, resume_command: str):
+        super().__init__(message)
+        self.dead, self.timestep, self.checkpoint, self.resume_command = dead, timestep, checkpoint, resume_command
+
+
+# what SB3's SubprocVecEnv raises when the other end of a worker's pipe has gone away
+_PIPE_ERRORS = (EOFError, BrokenPipeError, ConnectionResetError)
 
 
 def load_config(path: str | Path) -> dict:
@@ -118,10 +144,128 @@ def _seeded_eval_callback(eval_seed: int, **kwargs):
     return SeededEvalCallback(**kwargs)
 
 
-def train(cfg: dict, resume: str | None = None, progress_bar: bool = True) -> Path:
-    """Train as the config says; returns the run folder."""
+def _how_it_died(exitcode: int) -> str:
+    if exitcode < 0:
+        try:
+            return f"killed by signal {-exitcode} ({signal.Signals(-exitcode).name})"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exited with code {exitcode}"
+
+
+def _dead_workers(vec_envs: dict, wait_s: float = 2.0) -> list:
+    """``(label, pid, exitcode)`` of the dead workers of the ``SubprocVecEnv``s in ``vec_envs``
+    (label -> vec env).  A worker whose pipe just broke may take a moment to be reaped, so this
+    waits up to ``wait_s`` for one to exit if none has yet."""
+    procs = [(label, i, p) for label, venv in vec_envs.items() for i, p in enumerate(getattr(venv, "processes", []))]
+    if procs and all(p.exitcode is None for _, _, p in procs):
+        multiprocessing.connection.wait([p.sentinel for _, _, p in procs], timeout=wait_s)
+    return [(f"{label} {i} of {len(vec_envs[label].processes)}", p.pid, p.exitcode)
+            for label, i, p in procs if p.exitcode is not None]
+
+
+def _close_quietly(venv, timeout_s: float = 10.0) -> None:
+    """Close a vec env that may have a dead worker: ``SubprocVecEnv.close`` would raise on the dead
+    pipe (or wait forever on a stuck worker), so ask the live workers to close, then terminate and
+    kill whatever is still running after ``timeout_s``."""
+    procs = getattr(venv, "processes", None)
+    if procs is None or getattr(venv, "closed", False):
+        with contextlib.suppress(Exception):  # best effort: an error is already on its way
+            venv.close()
+        return
+    for remote, proc in zip(venv.remotes, procs):
+        if proc.is_alive():
+            with contextlib.suppress(OSError, EOFError):
+                remote.send(("close", None))
+    deadline = time.monotonic() + timeout_s
+    for proc in procs:
+        proc.join(max(deadline - time.monotonic(), 0.0))
+    for proc in procs:
+        for stop in (proc.terminate, proc.kill):
+            if proc.is_alive():
+                stop()
+                proc.join(2.0)
+    for remote in venv.remotes:
+        with contextlib.suppress(OSError):
+            remote.close()
+    venv.closed = True
+
+
+def _last_checkpoint(folder: Path, since: float) -> tuple[Path, int] | None:
+    """The checkpoint with the most steps written into ``folder`` since ``since`` (a time.time())."""
+    found = []
+    for path in folder.glob("model_*_steps.zip"):
+        try:
+            steps = int(path.stem.split("_")[-2])
+        except ValueError:
+            continue
+        if path.stat().st_mtime >= since:
+            found.append((steps, path))
+    if not found:
+        return None
+    steps, path = max(found)
+    return path, steps
+
+
+def _resume_command(config_path: str | Path, checkpoint: Path, remaining: int, out: Path) -> str:
+    argv = ["berry", "train", "--config", str(config_path), "--resume", str(checkpoint),
+            "--total-timesteps", str(remaining), "--out", str(out)]
+    return shlex.join(argv)
+
+
+def _worker_crashed(exc: BaseException, model, cfg: dict, envs: dict, out: Path, resume: str | None,
+                    config_path: str | Path | None, start_steps: int, t0: float, pbar) -> WorkerCrashedError | None:
+    """The WorkerCrashedError for ``exc`` if a worker of ``envs`` is dead (after closing them all and
+    flushing the logs), else ``None``."""
+    dead = _dead_workers(envs)
+    if not dead:
+        return None
+    for venv in envs.values():
+        _close_quietly(venv)
+    if pbar is not None and getattr(pbar, "pbar", None) is not None:
+        with contextlib.suppress(Exception):
+            pbar.pbar.close()
+    logger = getattr(model, "_logger", None)
+    if logger is not None:
+        with contextlib.suppress(Exception):
+            logger.dump(model.num_timesteps)
+        with contextlib.suppress(Exception):
+            logger.close()
+    steps = int(model.num_timesteps)
+    target = start_steps + int(cfg["total_timesteps"])
+    found = _last_checkpoint(out / "checkpoints", since=t0 - 1.0)
+    if found is None and resume:
+        found = (Path(resume), start_steps)
+    deaths = "; ".join(f"{label} (pid {pid}) {_how_it_died(code)}" for label, pid, code in dead)
+    lines = [(f"SubprocVecEnv worker died during training at about timestep {steps} of {target}: {deaths} "
+              f"(SB3 saw {type(exc).__name__} on its pipe; a traceback from the worker itself, if any, is above)."),
+             "The other workers were closed and the TensorBoard log flushed."]
+    config_path = config_path or out / "config.yaml"
+    if found is None:
+        checkpoint, command = None, shlex.join(["berry", "train", "--config", str(config_path), "--out", str(out)])
+        lines += [(f"No checkpoint was saved before the crash (checkpoint_freq is {cfg['checkpoint_freq']} steps); "
+                   "start again with:"), f"  {command}"]
+    else:
+        checkpoint, ck_steps = found
+        resumed_out = out.with_name(out.name + "-resumed")
+        n = 2
+        while resumed_out.exists():
+            resumed_out, n = out.with_name(f"{out.name}-resumed{n}"), n + 1
+        command = _resume_command(config_path, checkpoint, max(target - ck_steps, 1), resumed_out)
+        lines += [f"Last checkpoint: {checkpoint} ({ck_steps} steps).",
+                  f"Resume from it (to the same {target} steps in all) with:", f"  {command}"]
+    return WorkerCrashedError("\n".join(lines), dead, steps, checkpoint, command)
+
+
+def train(cfg: dict, resume: str | None = None, progress_bar: bool = True, config_path: str | Path | None = None,
+          callbacks: list | None = None) -> Path:
+    """Train as the config says; returns the run folder.
+
+    ``config_path`` (the YAML the config came from) is only used in the resume command that a
+    :class:`WorkerCrashedError` gives (default: the run folder's ``config.yaml``); ``callbacks`` are
+    extra SB3 callbacks, run after the checkpoint and evaluation ones."""
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, ProgressBarCallback
 
     # small MLPs: one thread is faster than two fighting the env workers for the 2 cores
     torch.set_num_threads(cfg.get("torch_threads", 1))
@@ -139,16 +283,28 @@ def train(cfg: dict, resume: str | None = None, progress_bar: bool = True) -> Pa
                      tensorboard_log=str(out / "tb"), policy_kwargs=cfg["policy_kwargs"] or None,
                      **cfg["hyperparams"])
     per_env = max(cfg["n_envs"], 1)
-    callbacks = CallbackList([
+    # the progress bar as SB3 adds it for progress_bar=True (last), but here so it can be closed after a crash
+    pbar = ProgressBarCallback() if progress_bar else None
+    callback_list = CallbackList([
         CheckpointCallback(save_freq=max(cfg["checkpoint_freq"] // per_env, 1), save_path=str(out / "checkpoints"),
                            name_prefix="model"),
         _seeded_eval_callback(cfg["eval_seed"], eval_env=eval_env, n_eval_episodes=cfg["eval_episodes"],
                               eval_freq=max(cfg["eval_freq"] // per_env, 1), best_model_save_path=str(out / "best"),
                               log_path=str(out / "eval"), deterministic=True),
+        *(callbacks or []),
+        *([pbar] if pbar else []),
     ])
+    start_steps = int(model.num_timesteps) if resume else 0
     t0 = time.time()
-    model.learn(total_timesteps=cfg["total_timesteps"], callback=callbacks, progress_bar=progress_bar,
-                reset_num_timesteps=resume is None)
+    try:
+        model.learn(total_timesteps=cfg["total_timesteps"], callback=callback_list, progress_bar=False,
+                    reset_num_timesteps=resume is None)
+    except _PIPE_ERRORS as exc:
+        crashed = _worker_crashed(exc, model, cfg, {"training worker": env, "evaluation worker": eval_env}, out,
+                                  resume, config_path, start_steps, t0, pbar)
+        if crashed is None:
+            raise
+        raise crashed from exc
     model.save(out / "model.zip")
     (out / "training.json").write_text(json.dumps({
         "env_steps": int(model.num_timesteps), "wall_time_s": time.time() - t0, "resumed_from": resume,
@@ -180,6 +336,10 @@ def main(argv=None) -> int:
         cfg["total_timesteps"] = args.total_timesteps
     if args.out is not None:
         cfg["out_dir"] = args.out
-    out = train(cfg, args.resume, progress_bar=not args.no_progress)
+    try:
+        out = train(cfg, args.resume, progress_bar=not args.no_progress, config_path=args.config)
+    except WorkerCrashedError as exc:
+        print(f"berry train: error: {exc}", file=sys.stderr)
+        return 1
     print(f"trained {cfg['algo']} on {cfg['env_id']}: {out / 'model.zip'}")
     return 0

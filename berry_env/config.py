@@ -3,14 +3,21 @@
 
 Every randomised quantity of a scene has its range here, in the units the
 field names say (mm and deg at this edge, converted to SI when the scene is
-sampled).  An unknown key, a value of the wrong type or an empty range is a
-ValueError that names the key and the valid keys.
+sampled).  An unknown key, a value of the wrong type (a bool or a string where a
+number is expected, a list of the wrong length), NaN or Inf, an empty range
+(low > high) or a value outside the physically possible limits of its key
+(``SCENE_LIMITS``, ``SENSOR_LIMITS``) is a ValueError that names the key, the
+value and where it came from (the YAML file, ``gym.make`` kwargs or
+``reset(options=...)``).  Numbers may be Python or NumPy ints and floats.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+import numbers
+import os
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -64,6 +71,45 @@ SENSOR_SCHEMA: dict[str, str] = {
     "adc_full_scale": "int",
     "calibration": "choice:measured,ideal",
 }
+
+# key -> (low, high, why): every value (both ends of a range) must lie in [low, high]; a low
+# written as ``(x,)`` is exclusive (> x).  What is possible for the simulated row and gripper.
+SCENE_LIMITS: dict[str, tuple] = {
+    "clusters": (1, 8, "a scene needs its target's cluster; more do not fit the 2 m world"),
+    "cluster_spacing_mm": (60, 400, "closer than the largest berry (60 mm) the clusters' targets would overlap"),
+    "neighbours": (0, 30, "each is a simulated body; more do not fit around one target"),
+    "neighbour_distance_mm": (0, 200, "a horizontal distance, inside the 200 mm workspace"),
+    "neighbour_height_mm": (-200, 200, "a vertical offset inside the workspace"),
+    "leaves": (0, 30, "each is a simulated body; more do not fit around one target"),
+    "leaf_size_mm": ((0,), 300, "a leaflet's length"),
+    "leaf_distance_mm": (0, 200, "a horizontal distance, inside the 200 mm workspace"),
+    "leaf_height_mm": (-300, 300, "a vertical offset inside the workspace"),
+    "ripe_diameter_mm": (10, 60, "the camera's detection covers shoulder diameters of 10-60 mm"),
+    "ripe_diameter_mean_mm": (10, 60, "the camera's detection covers shoulder diameters of 10-60 mm"),
+    "ripe_diameter_std_mm": ((0,), 50, "a spread of shoulder diameters"),
+    "unripe_diameter_mm": (5, 60, "a berry's shoulder diameter"),
+    "stem_length_mm": (20, 300, "a shorter peduncle leaves no room for the cut; a longer one hangs out of the workspace"),
+    "stem_diameter_mm": (0.5, 10, "a peduncle's diameter (the paper: 1.7-2.5 mm)"),
+    "berry_tilt_deg": (0, 90, "an inclination of the fruit to its stem"),
+    "target_offset_mm": (0, 150, "a radius, inside the 200 mm workspace around the detection"),
+    "start_below_mm": (0, 200, "the finger tips start below the berry's tip, inside the 300 mm workspace"),
+    "sunlight": (0, 1, "a fraction of full sun"),
+    "sunlight_std": (0, 1, "a spread of a fraction of full sun"),
+    "detection_sigma_mm": (0, 100, "a larger error puts the start outside the workspace around the berry"),
+    "detection_occlusion_sigma_mm": (0, 100, "a larger error puts the start outside the workspace around the berry"),
+    "diameter_sigma_mm": (0, 30, "an error of the detected shoulder diameter (10-60 mm)"),
+    "diameter_occlusion_sigma_mm": (0, 30, "an error of the detected shoulder diameter (10-60 mm)"),
+    "container_capacity": (1, 100, "berries the container holds"),
+}
+
+SENSOR_LIMITS: dict[str, tuple] = {
+    "falloff_exponent": ((2,), 20, "the IR distance curve has a peak only for an exponent > 2"),
+    "adc_full_scale": (1, 2**24, "an ADC's largest count"),
+}
+
+MAX_ROW_LENGTH_MM = 800.0
+"""[mm] the largest distance from the first cluster's target to the last one's: the row
+starts at the world origin and must stay inside the world (x < 1 m) with the workspace."""
 
 SCENE_NAMES = ("pick_isolated", "pick_cluster", "pick_dense", "harvest")
 
@@ -123,82 +169,124 @@ def _load_yaml(path: Path) -> dict:
     return data
 
 
-def _check_value(key: str, kind: str, value: Any, where: str) -> Any:
+def is_number(value: Any) -> bool:
+    """A finite real number: a Python or NumPy int or float, not a bool (and not a string)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _limits_text(lo, hi) -> str:
+    return f"{'(' if isinstance(lo, tuple) else '['}{lo[0] if isinstance(lo, tuple) else lo}, {hi}]"
+
+
+def _in_limits(v: float, lo, hi) -> bool:
+    if isinstance(lo, tuple):
+        return lo[0] < v <= hi
+    return lo <= v <= hi
+
+
+def _check_value(key: str, kind: str, value: Any, where: str, limits: tuple | None = None) -> Any:
     def bad(why: str) -> ValueError:
         return ValueError(f"{where}: {key} = {value!r} {why}")
 
-    def number(v) -> bool:
-        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
+    number = is_number
     if kind in ("range", "irange"):
-        if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(number(v) for v in value)):
+        pair = value.tolist() if hasattr(value, "tolist") and getattr(value, "ndim", None) == 1 else value
+        if not (isinstance(pair, (list, tuple)) and len(pair) == 2 and all(number(v) for v in pair)):
             raise bad("must be [low, high], two finite numbers")
-        if kind == "irange" and not all(float(v).is_integer() and v >= 0 for v in value):
+        if kind == "irange" and not all(float(v).is_integer() and v >= 0 for v in pair):
             raise bad("must be [low, high], two integers >= 0")
-        if value[0] > value[1]:
+        if pair[0] > pair[1]:
             raise bad("is an empty range (low > high)")
-        return [int(v) for v in value] if kind == "irange" else [float(v) for v in value]
-    if kind == "fraction":
+        out = [int(v) for v in pair] if kind == "irange" else [float(v) for v in pair]
+    elif kind == "fraction":
         if not (number(value) and 0.0 <= value <= 1.0):
             raise bad("must be a number in [0, 1]")
-        return float(value)
-    if kind == "number":
+        out = float(value)
+    elif kind == "number":
         if not (number(value) and value >= 0):
             raise bad("must be a finite number >= 0")
-        return float(value)
-    if kind == "positive":
+        out = float(value)
+    elif kind == "positive":
         if not (number(value) and value > 0):
             raise bad("must be a finite number > 0")
-        return float(value)
-    if kind == "int":
+        out = float(value)
+    elif kind == "int":
         if not (number(value) and float(value).is_integer() and value >= 0):
             raise bad("must be an integer >= 0")
-        return int(value)
-    if kind == "bool":
+        out = int(value)
+    elif kind == "bool":
         if not isinstance(value, bool):
             raise bad("must be true or false")
         return value
-    if kind.startswith("choice:"):
+    elif kind.startswith("choice:"):
         choices = kind.split(":", 1)[1].split(",")
-        if value not in choices:
+        if not (isinstance(value, str) and value in choices):
             raise bad(f"must be one of {choices}")
-        return value
-    raise AssertionError(kind)
+        return str(value)
+    else:
+        raise AssertionError(kind)
+    if limits is not None:
+        lo, hi, why = limits
+        if not all(_in_limits(v, lo, hi) for v in (out if isinstance(out, list) else [out])):
+            raise bad(f"is outside {_limits_text(lo, hi)} ({why})")
+    return out
 
 
 def require_finite_numbers(values: dict, what: str) -> None:
     """ValueError naming the first entry of ``values`` that is not a finite number (bools excluded)."""
     for name, value in values.items():
-        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
+        if not is_number(value):
             raise ValueError(f"{what} {name} must be a finite number, got {value!r}")
 
 
+def _limits_of(schema: dict[str, str]) -> dict[str, tuple]:
+    return SCENE_LIMITS if schema is SCENE_SCHEMA else SENSOR_LIMITS if schema is SENSOR_SCHEMA else {}
+
+
 def validate(values: dict, schema: dict[str, str], where: str, complete: bool) -> dict:
-    """Check keys and values against ``schema``; with ``complete`` every key must be present."""
-    if not isinstance(values, dict):
-        raise ValueError(f"{where}: expected a mapping of settings, got {values!r}")
-    unknown = sorted(set(values) - set(schema))
+    """Check keys and values against ``schema`` (and its limits); with ``complete`` every key must be present."""
+    if not isinstance(values, Mapping):
+        raise ValueError(f"{where}: expected a mapping (dict) of settings, got {type(values).__name__} {values!r}")
+    unknown = sorted((k for k in values if k not in schema), key=repr)
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(schema)}")
     if complete:
         missing = sorted(set(schema) - set(values))
         if missing:
             raise ValueError(f"{where}: missing key(s) {missing}")
-    return {k: _check_value(k, schema[k], v, where) for k, v in values.items()}
+    limits = _limits_of(schema)
+    return {k: _check_value(k, schema[k], v, where, limits.get(k)) for k, v in values.items()}
+
+
+def check_scene(cfg: dict, where: str) -> None:
+    """ValueError for a complete scene config whose keys contradict each other."""
+    n_hi, spacing_hi = cfg["clusters"][1], cfg["cluster_spacing_mm"][1]
+    if (n_hi - 1) * spacing_hi > MAX_ROW_LENGTH_MM:
+        raise ValueError(
+            f"{where}: clusters = {cfg['clusters']} with cluster_spacing_mm = {cfg['cluster_spacing_mm']} "
+            f"makes a row of up to {(n_hi - 1) * spacing_hi:g} mm, longer than {MAX_ROW_LENGTH_MM:g} mm "
+            "(the row would leave the world)"
+        )
 
 
 def load_scene(name_or_path: str) -> dict:
     """The scene config ``configs/scenes/<name>.yaml`` (or a path to one), validated."""
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise ValueError(f"scene must be a scene name {list(SCENE_NAMES)} or a path to a YAML file, got {name_or_path!r}")
     path = Path(name_or_path)
     if not path.suffix:
         path = config_dir() / "scenes" / f"{name_or_path}.yaml"
         if not path.is_file():
             raise ValueError(f"unknown scene {name_or_path!r}; shipped scenes: {list(SCENE_NAMES)}")
-    return validate(_load_yaml(path), SCENE_SCHEMA, str(path), complete=True)
+    cfg = validate(_load_yaml(path), SCENE_SCHEMA, str(path), complete=True)
+    check_scene(cfg, str(path))
+    return cfg
 
 
 def load_sensor(name_or_path: str = "sensors") -> dict:
     """The sensor config ``configs/<name>.yaml`` (or a path to one), validated."""
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise ValueError(f"sensor config must be a name or a path to a YAML file, got {name_or_path!r}")
     path = Path(name_or_path)
     if not path.suffix:
         path = config_dir() / f"{name_or_path}.yaml"
@@ -206,8 +294,11 @@ def load_sensor(name_or_path: str = "sensors") -> dict:
 
 
 def merged(base: dict, overrides: dict | None, schema: dict[str, str], where: str) -> dict:
-    """A copy of ``base`` with validated ``overrides`` on top."""
+    """A copy of ``base`` with validated ``overrides`` on top (``None``: no overrides; anything but a
+    mapping is a ValueError, an empty list included).  A scene config is checked as a whole too."""
     out = copy.deepcopy(base)
-    if overrides:
+    if overrides is not None:
         out.update(validate(overrides, schema, where, complete=False))
+        if schema is SCENE_SCHEMA:
+            check_scene(out, where)
     return out

@@ -15,6 +15,9 @@ time limit (truncated: 1800 steps, 90 s).
 6. empty: > 0.5 runs, inside this step, the emptying sequence: move down and over
    the punnet at travel speed, open the trapdoor for 1 s, close it.
 
+As in Pick, finite actions outside [-1, 1] are clipped to it, and an action that is
+not 7 finite real numbers raises ValueError naming it without changing the episode.
+
 **Observation** ``Box(float32, (15,))``: the 13 Pick values, relative to the current
 target's detection (the punnet's drop point once all targets are done), then the
 container's fill (berries / capacity) and the fraction of targets still to pick.
@@ -33,7 +36,7 @@ from gymnasium import spaces
 
 from berry_env import config as cfgmod
 from berry_env.envs.pick_env import CUT_THRESHOLD, DEFAULT_OBS_SIZE, BerryPickEnv
-from berry_env.sim.scene import sample_scene
+from berry_env.sim.scene import sample_scene, scene_capacity
 from berry_env.sim.world import PUNNET_CENTRE, Detection
 
 HARVEST_OBS_SIZE = DEFAULT_OBS_SIZE + 2
@@ -64,11 +67,12 @@ class HarvestEnv(BerryPickEnv):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed=None, options=None):
-        gym.Env.reset(self, seed=seed)
+        # options first: a rejected reset leaves the env (its RNG and the episode under way) as it was
         episode_cfg = cfgmod.merged(self.scene_config, options, cfgmod.SCENE_SCHEMA, "reset(options=...)")
+        gym.Env.reset(self, seed=seed)
         scene = sample_scene(episode_cfg, self.np_random)
         w = self.world
-        first = w.reset(scene, self.np_random, punnet=True)
+        first = w.reset(scene, self.np_random, punnet=True, capacity=scene_capacity(self.scene_config))
         ripe = [i for i, b in enumerate(w.berries) if b.spec.ripe]
         rest = sorted((i for i in ripe if i != 0), key=lambda i: w.berries[i].spec.anchor[0])
         self.targets = [0] + rest

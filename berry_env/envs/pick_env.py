@@ -15,8 +15,12 @@ at the time limit (truncated, by the registered ``max_episode_steps``).
      this step (fingers close, blades close and cut, blades open, the berry drops
      into the container); the episode then ends.
 
-Finite actions outside [-1, 1] are clipped to it; actions of another shape or
-with NaN or Inf raise ValueError.
+Finite actions outside [-1, 1] are clipped to it (5.0 acts exactly as 1.0).  An
+action must be 5 real numbers: any float or integer dtype (or a list of Python
+numbers) is accepted; another shape, NaN or Inf, and entries that are not real
+numbers (bools, strings, complex, None, other objects) raise ValueError naming
+the value, before anything in the env changes: the episode goes on as if that
+step had not been called.
 
 **Observation** (``obs_mode="default"``), ``Box(float32, (13,))``, only what the real
 gripper and camera give:
@@ -43,7 +47,10 @@ fingers under ``"depth"`` (uint8, 1 x 48 x 48, 0-255 for 0-0.3 m).
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import numbers
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -53,8 +60,9 @@ from gymnasium.utils import EzPickle
 
 from berry_env import config as cfgmod
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
+from berry_env.gripper.kinematics import cable_length
 from berry_env.perception.ir_sensor import DEFAULT_IR_SPEC, IRSensorSpec
-from berry_env.sim.scene import sample_scene
+from berry_env.sim.scene import sample_scene, scene_capacity
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 from berry_env.sim.world import FINGER_SETTLE_TIME, SETTLE_TIME, BerryWorld
 from berry_env.tasks.pick import REWARD_TERMS, RewardWeights, inside_ring_all, outcome, step_reward
@@ -83,6 +91,88 @@ _CONSTRUCTOR_KWARGS = (
 
 
 _DEFAULT_MOUNT = MountSpec()
+
+_GEOMETRY_FIELDS = tuple(f.name for f in dataclasses.fields(GripperGeometry))
+
+
+def _short(value: Any, limit: int = 200) -> str:
+    """``repr(value)``, cut to ``limit`` characters (error messages name the value, not a megabyte of it)."""
+    try:
+        text = repr(value)
+    except Exception:  # pragma: no cover - a repr that raises
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 5] + " ...>"
+
+
+def _is_real(value: Any) -> bool:
+    """A Python or NumPy int or float (not a bool, a string or a complex number)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def resolve_geometry(geometry: GripperGeometry | Mapping | None) -> GripperGeometry:
+    """The env's ``geometry`` kwarg as a checked GripperGeometry: ``None`` (the default design), a
+    GripperGeometry, or a dict of some of its fields (the rest default).
+
+    ValueError, naming the field and the value, for an unknown field, a value that is not a finite
+    number (bools and strings included), and a mechanism that cannot work (GripperGeometry's own
+    checks, and these: servo travel over 180 deg, blade stroke over 180 deg, fingers wider than a
+    sixth of the joint circle, active fingers not 120 deg apart, a cable that does not lengthen
+    steadily as the servo opens the fingers).
+    """
+    if geometry is None:
+        return DEFAULT_GEOMETRY
+    if isinstance(geometry, GripperGeometry):
+        values = {name: getattr(geometry, name) for name in _GEOMETRY_FIELDS}
+    elif isinstance(geometry, Mapping):
+        unknown = [k for k in geometry if k not in _GEOMETRY_FIELDS]
+        if unknown:
+            raise ValueError(f"geometry: unknown field(s) {unknown}; valid fields: {sorted(_GEOMETRY_FIELDS)}")
+        values = dict(geometry)
+    else:
+        raise ValueError(f"geometry must be a GripperGeometry or a dict of its fields, got {_short(geometry)}")
+    for name, value in values.items():
+        if name == "ir_sensor_azimuths":
+            if not (isinstance(value, (tuple, list)) and len(value) == 3
+                    and all(_is_real(v) and math.isfinite(v) for v in value)):
+                raise ValueError(f"geometry: ir_sensor_azimuths = {_short(value)} must be three finite angles [rad]")
+            values[name] = tuple(float(v) for v in value)
+        elif not (_is_real(value) and math.isfinite(value)):
+            raise ValueError(f"geometry: {name} = {_short(value)} must be a finite number (SI units: m, rad)")
+    if not isinstance(geometry, GripperGeometry):
+        geometry = GripperGeometry(**values)  # its __post_init__ checks the mechanism, naming the value
+    g = geometry
+    if g.max_servo_angle - g.min_servo_angle > math.pi:
+        raise ValueError(
+            f"impossible geometry: servo travel from min_servo_angle {math.degrees(g.min_servo_angle):.2f} deg to "
+            f"max_servo_angle {math.degrees(g.max_servo_angle):.2f} deg is more than a servo's 180 deg"
+        )
+    if g.max_cutter_angle > math.pi:
+        raise ValueError(
+            f"impossible geometry: cutter_ratio {g.cutter_ratio!r} x -min_servo_angle "
+            f"{math.degrees(-g.min_servo_angle):.2f} deg turns the blades {math.degrees(g.max_cutter_angle):.1f} deg, "
+            "more than 180 deg"
+        )
+    if 6.0 * g.finger_width > 2.0 * math.pi * g.joint_circle_radius:
+        raise ValueError(
+            f"impossible geometry: finger_width {g.finger_width * 1e3:.2f} mm is more than a sixth of the joint "
+            f"circle ({2.0 * math.pi * g.joint_circle_radius / 6.0 * 1e3:.2f} mm): the six fingers would overlap"
+        )
+    az = np.sort(np.mod(g.ir_sensor_azimuths, 2.0 * math.pi))
+    gaps = np.diff(np.append(az, az[0] + 2.0 * math.pi))
+    if not np.allclose(gaps, 2.0 * math.pi / 3.0, atol=1e-6):
+        raise ValueError(
+            f"impossible geometry: ir_sensor_azimuths {g.ir_sensor_azimuths!r} must be 120 deg apart "
+            "(the six fingers alternate active and cover every 60 deg)"
+        )
+    phi = np.linspace(0.0, g.max_servo_angle, 65)
+    if not np.all(np.diff(cable_length(phi, g)) > 0.0):
+        raise ValueError(
+            "impossible geometry: the cable geometry (servo_horn_radius, servo_horn_angle, cable_guide_x, "
+            f"cable_guide_y = {g.servo_horn_radius!r}, {g.servo_horn_angle!r}, {g.cable_guide_x!r}, "
+            f"{g.cable_guide_y!r}) does not lengthen the cable steadily from phi = 0 to max_servo_angle: "
+            "the fingers would not open monotonically"
+        )
+    return geometry
 
 
 def decode_observation(obs, ir_spec: IRSensorSpec | None = None, geometry: GripperGeometry = DEFAULT_GEOMETRY) -> dict:
@@ -132,31 +222,32 @@ class BerryPickEnv(gym.Env, EzPickle):
             neighbour_weight=neighbour_weight, damage_weight=damage_weight, time_weight=time_weight,
             success_weight=success_weight, failure_weight=failure_weight, **overrides,
         )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        if render_mode is not None and not (isinstance(render_mode, str) and render_mode in self.metadata["render_modes"]):
             raise ValueError(f"render_mode={render_mode!r} is not one of {[None] + self.metadata['render_modes']}")
-        if obs_mode not in OBS_MODES:
+        if not (isinstance(obs_mode, str) and obs_mode in OBS_MODES):
             raise ValueError(f"obs_mode={obs_mode!r} is not one of {list(OBS_MODES)}")
-        if reward_type not in REWARD_TYPES:
+        if not (isinstance(reward_type, str) and reward_type in REWARD_TYPES):
             raise ValueError(f"reward_type={reward_type!r} is not one of {list(REWARD_TYPES)}")
         scene_over = {k: v for k, v in overrides.items() if k in cfgmod.SCENE_SCHEMA}
         sensor_over = {k: v for k, v in overrides.items() if k in cfgmod.SENSOR_SCHEMA}
-        unknown = sorted(set(overrides) - set(scene_over) - set(sensor_over))
+        unknown = sorted(set(overrides) - set(scene_over) - set(sensor_over), key=repr)
         if unknown:
             valid = sorted(_CONSTRUCTOR_KWARGS) + sorted(cfgmod.SCENE_SCHEMA) + sorted(cfgmod.SENSOR_SCHEMA)
             raise ValueError(f"unknown keyword argument(s) {unknown} for {type(self).__name__}; valid: {valid}")
         self.scene_config = cfgmod.merged(cfgmod.load_scene(scene), scene_over, cfgmod.SCENE_SCHEMA, "gym.make kwargs")
         sensor_cfg = cfgmod.merged(cfgmod.load_sensor(), sensor_over, cfgmod.SENSOR_SCHEMA, "gym.make kwargs")
-        if geometry is None:
-            geometry = DEFAULT_GEOMETRY
-        elif isinstance(geometry, dict):
-            geometry = GripperGeometry(**geometry)
-        elif not isinstance(geometry, GripperGeometry):
-            raise ValueError(f"geometry must be a GripperGeometry or a dict of its fields, got {geometry!r}")
+        geometry = resolve_geometry(geometry)
         self.geometry = geometry
         self.weights = RewardWeights(
             alignment_weight, swallow_weight, neighbour_weight, damage_weight, time_weight, success_weight,
             failure_weight,
         )
+        for name, value in dataclasses.asdict(self.weights).items():
+            if value < 0:
+                raise ValueError(
+                    f"reward weight {name} = {value!r} must be >= 0 (each term's sign is part of its "
+                    "definition, see berry_env.tasks.pick)"
+                )
         self.render_mode = render_mode
         self.obs_mode = obs_mode
         self.sparse = reward_type == "sparse"
@@ -194,10 +285,11 @@ class BerryPickEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        # options first: a rejected reset leaves the env (its RNG and the episode under way) as it was
         episode_cfg = cfgmod.merged(self.scene_config, options, cfgmod.SCENE_SCHEMA, "reset(options=...)")
+        super().reset(seed=seed)
         scene = sample_scene(episode_cfg, self.np_random)
-        self.detection = self.world.reset(scene, self.np_random)
+        self.detection = self.world.reset(scene, self.np_random, capacity=scene_capacity(self.scene_config))
         self._cut_done = False
         self._episode_over = False
         self._last_damaged = 0
@@ -245,17 +337,53 @@ class BerryPickEnv(gym.Env, EzPickle):
 
     # -------------------------------------------------------------- internals
     def _validate_action(self, action) -> np.ndarray:
-        """The action as float64, clipped to the box; ValueError for a wrong shape, NaN or Inf."""
-        size = self.action_space.shape[0]
+        """The action as a float64 copy clipped to the box; ValueError, naming the value, for
+        another shape, NaN or Inf, or entries that are not real numbers.  Changes nothing."""
+        if type(action) is np.ndarray and action.dtype.kind in "fiu":  # the hot path: ~3 us in all
+            a = action
+        else:
+            a = self._coerce_action(action)
+        shape = self.action_space.shape
+        if a.shape != shape:
+            raise ValueError(f"action must have shape {shape}, got shape {a.shape}: {_short(action)}")
+        a = a.astype(np.float64)
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            values = ", ".join(f"action[{i}] = {a[i]}" for i in bad)
+            raise ValueError(f"action must be finite: NaN or Inf at index {bad} ({values}), got {_short(action)}")
+        return a.clip(-1.0, 1.0)
+
+    def _coerce_action(self, action) -> np.ndarray:
+        """Anything but a plain numeric ndarray as a numeric ndarray, or a ValueError naming it."""
+        want = f"{self.action_space.shape[0]} real numbers (an array of floats or ints)"
+        if action is None or isinstance(action, (str, bytes, bytearray, Mapping, set, frozenset)):
+            raise ValueError(f"action must be {want}, got {type(action).__name__} {_short(action)}")
+        if isinstance(action, np.ma.MaskedArray) and np.ma.is_masked(action):
+            raise ValueError(f"action must be {want}, got a masked array with masked entries: {_short(action)}")
         try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be {size} numbers, got {action!r}") from exc
-        if a.shape != (size,):
-            raise ValueError(f"action must have shape ({size},), got shape {a.shape}: {action!r}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {action!r} (NaN or Inf at index {np.flatnonzero(~np.isfinite(a)).tolist()})")
-        return np.clip(a, -1.0, 1.0)
+            a = np.asarray(action)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"action must be {want}, got {_short(action)} ({exc})") from exc
+        kind = a.dtype.kind
+        if kind == "O":  # e.g. a list holding None, or Python ints too large for int64
+            values = []
+            for i, v in enumerate(a.ravel().tolist()):
+                if not _is_real(v):
+                    raise ValueError(f"action must be {want}, got {_short(v, 80)} at (flat) index {i} of {_short(action)}")
+                try:
+                    values.append(float(v))
+                except OverflowError as exc:
+                    raise ValueError(
+                        f"action must be finite, got a number too large for a float at (flat) index {i}: {_short(v, 80)}"
+                    ) from exc
+            a = np.array(values, dtype=np.float64).reshape(a.shape)
+        elif kind == "b":
+            raise ValueError(f"action must be {want}, got booleans: {_short(action)}")
+        elif kind not in "fiu":
+            raise ValueError(f"action must be {want}, got dtype {a.dtype}: {_short(action)}")
+        elif isinstance(action, (list, tuple)) and any(isinstance(v, (bool, np.bool_)) for v in action):
+            raise ValueError(f"action must be {want}, got a bool in {_short(action)}")
+        return a
 
     def _run_cut_sequence(self) -> None:
         """Close the fingers, cut, open the blades, let the berry drop (all inside this step)."""

@@ -88,29 +88,44 @@ class GripperBody:
         workspace_high: np.ndarray,
         visual: bool,
     ) -> None:
+        """Build the gripper in ``client`` and start it as ``reset`` does."""
         self.client = client
         self.geometry = geometry
         self.servo_spec = servo
         self.mount_spec = mount
         self.materials = materials
-        self.workspace_low = np.asarray(workspace_low, dtype=float)
-        self.workspace_high = np.asarray(workspace_high, dtype=float)
         self.azimuths, self.active_mask = finger_azimuths(geometry)
         self._active_dirs = [(math.cos(a), math.sin(a)) for a in self.azimuths[self.active_mask]]
-        self.servo_angle = 0.0
-        self.servo_target = 0.0
-        self.trapdoor_open = False
-        self._sent_velocity: list | None = None
-        self._sent_servo: tuple | None = None
-        self._mount_command = [0.0, 0.0, 0.0]
-        self._velocity = [0.0, 0.0, 0.0]
         self._mount_forces = [mount.max_force] * 3
         self._phi_table = np.linspace(0.0, geometry.max_servo_angle, 2001)
         self._q_table = np.asarray(finger_angle(self._phi_table, geometry)) - geometry.closed_finger_angle
         # the servo's speed limit carried to the fingers (d theta / d phi is at most ~1.6)
         self._finger_speed = servo.max_speed * float(np.max(np.diff(self._q_table) / np.diff(self._phi_table)))
-        self.uid = self._build(np.asarray(position, dtype=float), visual)
-        self._finger_torque = (servo.closing_torque,) * 6
+        self.uid = self._build(visual)
+        self.reset(position, workspace_low, workspace_high)
+
+    def reset(self, position: np.ndarray, workspace_low: np.ndarray, workspace_high: np.ndarray) -> None:
+        """Start an episode: the gripper origin at ``position`` [m], at rest, fingers, trapdoor and
+        blades closed, servo at 0, the mount confined to the box ``workspace_low``..``workspace_high`` [m].
+
+        Every joint's state and every motor is set here, so nothing carries over from an episode before.
+        """
+        c = self.client
+        self.workspace_low = np.asarray(workspace_low, dtype=float)
+        self.workspace_high = np.asarray(workspace_high, dtype=float)
+        self.servo_angle = 0.0
+        self.servo_target = 0.0
+        self.trapdoor_open = False
+        self._sent_velocity = None
+        self._sent_servo = None
+        self._mount_command = [0.0, 0.0, 0.0]
+        self._velocity = [0.0, 0.0, 0.0]
+        self._finger_torque = (self.servo_spec.closing_torque,) * 6
+        for j in range(self._num_links):
+            q = float(position[j]) - MOUNT_ROOT[j] if j in MOUNT_JOINTS else 0.0
+            c.resetJointState(self.uid, j, q, 0.0)
+            # the default velocity motors off; ours are sent by apply()
+            c.setJointMotorControl2(self.uid, j, c.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0)
 
     # ------------------------------------------------------------------ build
     def _petal_vertices(self) -> list[list[float]]:
@@ -128,7 +143,7 @@ class GripperBody:
                     verts.append(p.tolist())
         return verts
 
-    def _build(self, position: np.ndarray, visual: bool) -> int:
+    def _build(self, visual: bool) -> int:
         c, g, m = self.client, self.geometry, self.materials
         # body: joint ring + container wall segments (one compound shape)
         shapes, halfs, poss, orns = [], [], [], []
@@ -248,10 +263,6 @@ class GripperBody:
                              jointDamping=0.0, linearDamping=0.0, angularDamping=0.0)
         for link in (-1, MOUNT_JOINTS[0], MOUNT_JOINTS[1], *BLADE_LINKS):
             c.setCollisionFilterGroupMask(uid, link, 0, 0)
-        for j, p in enumerate(position):
-            c.resetJointState(uid, MOUNT_JOINTS[j], float(p) - MOUNT_ROOT[j])
-        for j in range(n):  # disable the default velocity motors; we set ours below
-            c.setJointMotorControl2(uid, j, c.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0)
         self._num_links = n
         return uid
 

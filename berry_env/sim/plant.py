@@ -1,18 +1,31 @@
 """Berries hanging from their peduncles, and leaves, as PyBullet bodies.
 
-A berry is one multibody of two rigidly joined links: the fruit (a convex
-hull of the revolved ``BerryShape`` profile, so the simulation and the
-controller share one shape model) and its peduncle (a capsule from the calyx
-up to the truss).  The top of the peduncle hangs from the plant by a ball
-joint (a point-to-point constraint): the berry swings away when pushed and
-gravity brings it back; angular damping stands for the stem's internal
-friction.  The stem's bending is thus lumped at the truss (our simplification:
-a multi-link stem with joint stiffness costs 5-30x the step time, see issue 3).
-Cutting removes the constraint and the peduncle's collision, and the fruit falls.
+A berry is one rigid body, the fruit: a convex hull of the revolved
+``BerryShape`` profile (so the simulation and the controller share one shape
+model).  Its peduncle is a massless rigid rod from the calyx, along the stem
+direction (the fruit's axis inclined by ``BerrySpec.tilt``), up to the truss,
+where it hangs from the plant by a ball joint: a point-to-point constraint
+between the rod's top, fixed in the fruit's frame, and the truss point.  The
+berry swings away when pushed and gravity brings it back; damping stands for
+the stem's internal friction.  The stem's bending is thus lumped at the truss,
+and the peduncle neither collides nor weighs anything (our simplifications:
+a multi-link stem with joint stiffness costs 5-30x the step time, see issue 3;
+a colliding stem needs a body whose shape depends on the berry, see below).
+Cutting removes the constraint and the fruit falls.
 
 A leaf is a thin plate held at its petiole by a fixed constraint of limited
 force (``MaterialSpec.leaf_holding_force``): it stays where it grows, yields to
 a finger and springs back.
+
+**Pooled bodies.**  Every berry's shape is the same shape scaled by its
+shoulder diameter (Table I gives only ratios), and every leaf is the same
+plate scaled in length and width.  So a world builds its berry and leaf
+bodies once, from one hull and one box, and an episode only scales, weighs,
+places and hangs them (``place_berry``, ``place_leaf``); the bodies it does
+not use are parked far away (``park``).  Creating and
+removing PyBullet bodies every episode costs 0.1-0.4 ms a body and leaks
+memory in PyBullet 3.2.7 (about 1.7 kB a body, and 6-17 kB a convex hull even
+across ``resetSimulation``; measured, see ``benchmarks/soak.py``).
 """
 
 from __future__ import annotations
@@ -27,7 +40,6 @@ from berry_env.sim.specs import MaterialSpec
 
 RIPE_COLOR = (0.80, 0.06, 0.08, 1.0)
 UNRIPE_COLOR = (0.72, 0.85, 0.55, 1.0)
-STEM_COLOR = (0.30, 0.55, 0.20, 1.0)
 LEAF_COLOR = (0.16, 0.45, 0.14, 1.0)
 
 _HULL_AZIMUTHS = 12  # vertices per ring of the berry hull; ours: with the vertices pushed out so the
@@ -36,8 +48,17 @@ _HULL_AZIMUTHS = 12  # vertices per ring of the berry hull; ours: with the verti
 _HULL_RINGS = 8  # rings along the axis; ours
 HULL_MARGIN = 0.0003
 """[m] Bullet's collision margin on berry hulls.  Bullet inflates a convex hull by its margin
-(default ~1 mm here, seen by the IR rays); ours is 0.3 mm, and the vertices are pulled in by it,
-so rays and contacts meet the model's surface."""
+(default ~1 mm here, seen by the IR rays); ours is 0.3 mm, and the vertices of the reference
+hull are pulled in by it, so rays and contacts meet the model's surface (to within 0.15 mm
+for berries 15-45 mm wide, whose hulls are the reference one scaled)."""
+
+REFERENCE_DIAMETER = 0.030
+"""[m] shoulder diameter of the one berry hull every berry body is scaled from.  Ours: the
+middle of the ripe sizes, so the margin's share of the scaling error stays small."""
+
+PARK_ORIGIN = (5.0, 5.0, 0.5)
+"""[m] where unused pooled bodies start each episode, 0.2 m apart along x: outside the world box,
+far from everything (they fall freely from there, see ``park``)."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +72,7 @@ class BerrySpec:
     stem_length: float
     """[m] peduncle length, truss to calyx."""
     stem_diameter: float
+    """[m] peduncle diameter (sets the clearance of neighbours at the start; the rod itself is thin)."""
     tilt: float
     """[rad] inclination of the fruit's axis to its peduncle (inclined berries, paper Fig. 12)."""
     tilt_azimuth: float
@@ -99,6 +121,18 @@ def _quat_rotate(q, v) -> np.ndarray:
     ])
 
 
+def _quat_multiply(a, b) -> np.ndarray:
+    """The quaternion product a b (x, y, z, w): rotate by b, then by a."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ])
+
+
 def _tilt_quaternion(tilt: float, azimuth: float) -> np.ndarray:
     axis = np.array([-math.sin(azimuth), math.cos(azimuth), 0.0])
     return np.concatenate([axis * math.sin(tilt / 2.0), [math.cos(tilt / 2.0)]])
@@ -133,94 +167,150 @@ def berry_hull(shape: BerryShape) -> tuple[np.ndarray, np.ndarray]:
     return verts, np.array(tris, dtype=int)
 
 
-def _centroid_depth(shape: BerryShape) -> float:
+def _mass_properties(shape: BerryShape) -> tuple[float, np.ndarray]:
+    """(depth [m] of the centre of mass below the calyx plane, principal inertias per unit
+    mass [m^2] about it: across, across, along the axis) of the solid of revolution."""
     h = np.linspace(0.0, shape.length, 801)
-    area = np.asarray(shape.radius_at_depth(h)) ** 2
-    return float(np.trapezoid(area * h, h) / np.trapezoid(area, h))
+    r = np.asarray(shape.radius_at_depth(h))
+    area = r**2
+    volume = np.trapezoid(area, h)
+    hc = float(np.trapezoid(area * h, h) / volume)
+    axial = float(np.trapezoid(area * r**2 / 2.0, h) / volume)  # discs: r^2 / 2 each
+    across = float(np.trapezoid(area * (r**2 / 4.0 + (h - hc) ** 2), h) / volume)
+    return hc, np.array([across, across, axial])
+
+
+_REFERENCE_SHAPE = BerryShape(REFERENCE_DIAMETER)
+_REFERENCE_COM_DEPTH, _REFERENCE_INERTIA = _mass_properties(_REFERENCE_SHAPE)
+
+
+def create_berry_body(client, k: int, diameter: float, ripe: bool, visual: bool) -> int:
+    """A parked berry body (pool slot ``k``) of shoulder diameter ``diameter`` [m], with its own
+    hull (Bullet scales a body's shape itself, so bodies must not share one), origin at the
+    centre of mass, axis -z."""
+    c = client
+    shape = BerryShape(diameter)
+    verts, tris = berry_hull(shape)
+    verts = verts + np.array([0.0, 0.0, _REFERENCE_COM_DEPTH * diameter / REFERENCE_DIAMETER])
+    col = c.createCollisionShape(c.GEOM_MESH, vertices=verts.tolist())
+    vis = -1
+    if visual:
+        vis = c.createVisualShape(c.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(),
+                                  rgbaColor=RIPE_COLOR if ripe else UNRIPE_COLOR)
+    uid = c.createMultiBody(1.0, col, vis, _park_position(k))
+    c.changeDynamics(uid, -1, collisionMargin=HULL_MARGIN)
+    return uid
+
+
+def create_leaf_body(client, k: int, materials: MaterialSpec, size: float, visual: bool) -> int:
+    """A parked leaf body (pool slot ``k``): a plate ``size`` x 0.8 ``size`` x ``leaf_thickness`` [m]."""
+    c = client
+    # a hull of the plate's 8 corners, not a box: Bullet rescales a box's dimensions with a
+    # margin added and taken off again, so a box scaled and scaled back is not the box it was
+    # (in the last bits: a pooled leaf would carry its history); a hull's vertices stay as built
+    half = np.array([size / 2.0 - HULL_MARGIN, 0.4 * size - HULL_MARGIN, materials.leaf_thickness / 2.0 - HULL_MARGIN])
+    corners = [[sx * half[0], sy * half[1], sz * half[2]] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    col = c.createCollisionShape(c.GEOM_MESH, vertices=corners)
+    vis = -1
+    if visual:
+        vis = c.createVisualShape(c.GEOM_BOX, halfExtents=[size / 2.0, 0.4 * size, materials.leaf_thickness / 2.0],
+                                  rgbaColor=LEAF_COLOR)
+    uid = c.createMultiBody(materials.leaf_mass, col, vis, _park_position(k, row=1))
+    c.changeDynamics(uid, -1, collisionMargin=HULL_MARGIN)
+    return uid
+
+
+def _park_position(k: int, row: int = 0) -> list[float]:
+    return [PARK_ORIGIN[0] + 0.2 * k, PARK_ORIGIN[1] + 0.2 * row, PARK_ORIGIN[2]]
+
+
+def park(client, uid: int, k: int, row: int) -> None:
+    """Put pooled body ``uid`` back to its parking place exactly as it was built: unscaled,
+    at rest, with the same mass properties, awake and kept awake.  (Its state must not depend
+    on the episodes it served: a parked body left as the last episode had it changes the next
+    episode's solver results in the last bits, measured.)
+
+    A parked body falls freely, far from everything, until the next episode puts it back:
+    asleep, Bullet would skip the first step after it is placed (its sleeping flag is only
+    cleared after a step), and a berry pushed at the start would not move."""
+    c = client
+    c.unsupportedChangeScaling(uid, [1.0, 1.0, 1.0])
+    c.resetBasePositionAndOrientation(uid, _park_position(k, row), [0, 0, 0, 1])
+    c.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0])
+    c.changeDynamics(uid, -1, **_PARKED_DYNAMICS)
+    c.changeDynamics(uid, -1, activationState=c.ACTIVATION_STATE_WAKE_UP)
+    c.changeDynamics(uid, -1, activationState=c.ACTIVATION_STATE_DISABLE_SLEEPING)
+
+
+_PARKED_DYNAMICS = dict(mass=0.01, localInertiaDiagonal=[1e-6, 1e-6, 1e-6], lateralFriction=0.5, linearDamping=0.0,
+                        angularDamping=0.0)
+"""Mass properties of a parked body (ours: any fixed values; a placed body gets its own)."""
 
 
 @dataclass
 class BerryBody:
-    """A built berry: its uid, its constraint to the plant, and what is needed to read it back."""
+    """A placed berry: its uid, its constraint to the plant, and what is needed to read it back."""
 
     uid: int
     spec: BerrySpec
     constraint: int
     mass: float
     com_offset: np.ndarray
-    """[m] fruit centre of mass from the calyx, in the fruit link's frame."""
+    """[m] fruit centre of mass from the calyx, in the fruit's frame (axis -z, origin at the centre of mass)."""
     fruit_axis: np.ndarray
-    """unit vector from calyx to tip, in the fruit link's frame."""
+    """unit vector from calyx to tip, in the fruit's frame."""
+    stem_top: np.ndarray
+    """[m] the peduncle's top (where it hangs from the truss), in the fruit's frame."""
     attached: bool = True
 
 
-def build_berry(client, spec: BerrySpec, materials: MaterialSpec, visual: bool) -> BerryBody:
-    """Create one hanging berry at its equilibrium pose and hang it from ``spec.anchor``."""
+def place_berry(client, uid: int, spec: BerrySpec, materials: MaterialSpec, built_diameter: float) -> BerryBody:
+    """Scale (from ``built_diameter`` [m], the one it was created at), weigh and hang pooled
+    berry body ``uid`` as ``spec``, at its equilibrium pose."""
     c = client
     shape = spec.shape
-    tilt_q = _tilt_quaternion(spec.tilt, spec.tilt_azimuth)
-    verts, tris = berry_hull(shape)
-    verts = np.array([_quat_rotate(tilt_q, v) for v in verts])
-    axis = _quat_rotate(tilt_q, np.array([0.0, 0.0, -1.0]))
-    fruit_mass = materials.berry_density * shape.volume()
-    com = axis * _centroid_depth(shape)
-    stem_len = spec.stem_length
-    stem_r = spec.stem_diameter / 2.0
-    stem_mass = materials.stem_density * math.pi * stem_r**2 * stem_len
-    # equilibrium: the pivot -> centre of mass line hangs vertically
-    pivot = np.array([0.0, 0.0, stem_len])
-    com_total = (fruit_mass * com + stem_mass * pivot / 2.0) / (fruit_mass + stem_mass)
-    q_world = _rotation_between(com_total - pivot, np.array([0.0, 0.0, -1.0]))
-    base_pos = np.asarray(spec.anchor) - _quat_rotate(q_world, pivot)
-
-    fruit_col = c.createCollisionShape(c.GEOM_MESH, vertices=verts.tolist())
-    stem_col = c.createCollisionShape(c.GEOM_CAPSULE, radius=stem_r, height=max(stem_len - 2 * stem_r, 1e-4))
-    fruit_vis = stem_vis = -1
-    if visual:
-        color = RIPE_COLOR if spec.ripe else UNRIPE_COLOR
-        fruit_vis = c.createVisualShape(c.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(), rgbaColor=color)
-        stem_vis = c.createVisualShape(c.GEOM_CAPSULE, radius=stem_r, length=stem_len, rgbaColor=STEM_COLOR)
-    uid = c.createMultiBody(
-        baseMass=fruit_mass,
-        baseCollisionShapeIndex=fruit_col,
-        baseVisualShapeIndex=fruit_vis,
-        basePosition=base_pos.tolist(),
-        baseOrientation=q_world.tolist(),
-        baseInertialFramePosition=com.tolist(),
-        linkMasses=[stem_mass],
-        linkCollisionShapeIndices=[stem_col],
-        linkVisualShapeIndices=[stem_vis],
-        linkPositions=[[0.0, 0.0, stem_len / 2.0]],
-        linkOrientations=[[0, 0, 0, 1]],
-        linkInertialFramePositions=[[0, 0, 0]],
-        linkInertialFrameOrientations=[[0, 0, 0, 1]],
-        linkParentIndices=[0],
-        linkJointTypes=[c.JOINT_FIXED],
-        linkJointAxis=[[0, 0, 1]],
-    )
-    floor = materials.min_link_inertia
-    for link in (-1, 0):
-        inertia = [max(floor, v) for v in c.getDynamicsInfo(uid, link)[2]]
-        c.changeDynamics(uid, link, localInertiaDiagonal=inertia, lateralFriction=materials.friction,
-                         linearDamping=materials.stem_damping, angularDamping=materials.stem_damping)
-    c.changeDynamics(uid, -1, collisionMargin=HULL_MARGIN, activationState=c.ACTIVATION_STATE_ENABLE_SLEEPING)
-    constraint = c.createConstraint(
-        uid, 0, -1, -1, c.JOINT_POINT2POINT, [0, 0, 0], [0.0, 0.0, stem_len / 2.0], list(spec.anchor)
-    )
-    return BerryBody(uid=uid, spec=spec, constraint=constraint, mass=fruit_mass, com_offset=com, fruit_axis=axis)
+    scale = spec.shoulder_diameter / REFERENCE_DIAMETER
+    com_depth = _REFERENCE_COM_DEPTH * scale
+    mass = materials.berry_density * shape.volume()
+    inertia = np.maximum(_REFERENCE_INERTIA * mass * scale**2, materials.min_link_inertia)
+    # fruit frame: origin at the centre of mass, axis calyx -> tip along -z; the stem leaves the
+    # calyx inclined by the tilt, and its top hangs straight above the centre of mass
+    stem_dir = _quat_rotate(_tilt_quaternion(spec.tilt, spec.tilt_azimuth), np.array([0.0, 0.0, 1.0]))
+    stem_top = np.array([0.0, 0.0, com_depth]) + stem_dir * spec.stem_length
+    q_world = _rotation_between(-stem_top, np.array([0.0, 0.0, -1.0]))
+    com_world = np.asarray(spec.anchor) - _quat_rotate(q_world, stem_top)
+    shape_scale = spec.shoulder_diameter / built_diameter
+    c.unsupportedChangeScaling(uid, [shape_scale, shape_scale, shape_scale])
+    c.resetBasePositionAndOrientation(uid, com_world.tolist(), q_world.tolist())
+    c.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0])
+    c.changeDynamics(uid, -1, mass=mass, localInertiaDiagonal=inertia.tolist(), lateralFriction=materials.friction,
+                     linearDamping=materials.stem_damping, angularDamping=materials.stem_damping,
+                     activationState=c.ACTIVATION_STATE_WAKE_UP)
+    c.changeDynamics(uid, -1, activationState=c.ACTIVATION_STATE_DISABLE_SLEEPING)
+    constraint = c.createConstraint(uid, -1, -1, -1, c.JOINT_POINT2POINT, [0, 0, 0], stem_top.tolist(),
+                                    list(spec.anchor))
+    return BerryBody(uid=uid, spec=spec, constraint=constraint, mass=mass,
+                     com_offset=np.array([0.0, 0.0, -com_depth]), fruit_axis=np.array([0.0, 0.0, -1.0]),
+                     stem_top=stem_top)
 
 
-def build_leaf(client, spec: LeafSpec, materials: MaterialSpec, visual: bool) -> tuple[int, int]:
-    """Create one leaflet held by its petiole; returns (body uid, constraint uid)."""
+def place_leaf(client, uid: int, spec: LeafSpec, materials: MaterialSpec, built_size: float) -> int:
+    """Scale (from ``built_size`` [m], the one it was created at) and place pooled leaf body
+    ``uid`` as ``spec``, held by its petiole; returns the constraint."""
     c = client
-    half = [spec.size / 2.0, 0.4 * spec.size, materials.leaf_thickness / 2.0]
-    col = c.createCollisionShape(c.GEOM_BOX, halfExtents=half)
-    vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=LEAF_COLOR) if visual else -1
     orn = c.getQuaternionFromEuler(list(spec.euler))
-    uid = c.createMultiBody(materials.leaf_mass, col, vis, list(spec.centre), orn)
-    c.changeDynamics(uid, -1, lateralFriction=materials.friction, linearDamping=0.5, angularDamping=0.5,
-                     activationState=c.ACTIVATION_STATE_ENABLE_SLEEPING)
+    c.unsupportedChangeScaling(uid, [spec.size / built_size, spec.size / built_size, 1.0])
+    c.resetBasePositionAndOrientation(uid, list(spec.centre), orn)
+    c.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0])
+    # a plate's inertia: m (b^2 + c^2) / 12 about each axis, thickness negligible against size
+    lx, ly = spec.size, 0.8 * spec.size
+    m = materials.leaf_mass
+    inertia = [max(m * ly**2 / 12.0, materials.min_link_inertia), max(m * lx**2 / 12.0, materials.min_link_inertia),
+               m * (lx**2 + ly**2) / 12.0]
+    c.changeDynamics(uid, -1, mass=m, localInertiaDiagonal=inertia, lateralFriction=materials.friction, linearDamping=0.5,
+                     angularDamping=0.5, activationState=c.ACTIVATION_STATE_WAKE_UP)
+    c.changeDynamics(uid, -1, activationState=c.ACTIVATION_STATE_DISABLE_SLEEPING)
     cons = c.createConstraint(uid, -1, -1, -1, c.JOINT_FIXED, [0, 0, 0], [0, 0, 0], list(spec.centre),
                               childFrameOrientation=orn)
     c.changeConstraint(cons, maxForce=materials.leaf_holding_force)
-    return uid, cons
+    return cons

@@ -9,14 +9,13 @@ generator passed in (the env's ``np_random``).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from berry_env.berry.shape import BerryShape
-from berry_env.sim.plant import BerrySpec, LeafSpec, _quat_rotate, _tilt_quaternion
+from berry_env.sim.plant import BerrySpec, LeafSpec
 from berry_env.units import deg, mm
 
 GUTTER_UNDERSIDE = 0.92
@@ -60,27 +59,75 @@ def _uniform(rng: np.random.Generator, pair) -> float:
     return float(rng.uniform(pair[0], pair[1])) if pair[1] > pair[0] else float(pair[0])
 
 
-def _ripe_diameter(rng: np.random.Generator, cfg: dict) -> float:
+def _uniforms(rng: np.random.Generator, pair, n: int) -> np.ndarray:
+    return rng.uniform(pair[0], pair[1], n) if pair[1] > pair[0] else np.full(n, float(pair[0]))
+
+
+def _ripe_diameters(rng: np.random.Generator, cfg: dict, n: int) -> np.ndarray:
+    """[m] n ripe shoulder diameters: normal(mean, std) truncated to the range, by rejection
+    (acceptance > 90 % for the shipped values; the clipped mean after 1000 rounds)."""
     lo, hi = cfg["ripe_diameter_mm"]
     mean, std = cfg["ripe_diameter_mean_mm"], cfg["ripe_diameter_std_mm"]
-    for _ in range(1000):  # truncated normal by rejection (acceptance > 90 % for the shipped values)
-        d = rng.normal(mean, std)
-        if lo <= d <= hi:
-            return mm(d)
-    return mm(float(np.clip(mean, lo, hi)))
+    out = np.empty(0)
+    for _ in range(1000):
+        d = rng.normal(mean, std, n)
+        out = np.concatenate([out, d[(d >= lo) & (d <= hi)]])
+        if len(out) >= n:
+            return mm(out[:n])
+    return mm(np.concatenate([out, np.full(n - len(out), float(np.clip(mean, lo, hi)))]))
 
 
-@functools.lru_cache(maxsize=256)
-def _spheres(spec: BerrySpec) -> list[tuple[np.ndarray, float]]:
-    """Two bounding spheres (centre [m], radius [m]) covering the fruit at its start pose."""
-    shape = BerryShape(spec.shoulder_diameter)
-    calyx = np.array(spec.anchor) - np.array([0.0, 0.0, spec.stem_length])
-    axis = _quat_rotate(_tilt_quaternion(spec.tilt, spec.tilt_azimuth), np.array([0.0, 0.0, -1.0]))
-    lower_depth = shape.top_length + 0.45 * shape.cone_length
-    return [
-        (calyx + axis * shape.shoulder_depth, shape.shoulder_diameter / 2.0),
-        (calyx + axis * lower_depth, float(shape.radius_at_depth(lower_depth)) * 1.05),
-    ]
+# the berry's profile is its shoulder diameter times fixed ratios (Table I): its two bounding
+# spheres (below) scale with it
+_UNIT = BerryShape(0.03)
+_SHOULDER_DEPTH = _UNIT.shoulder_depth / 0.03
+_LOWER_DEPTH = (_UNIT.top_length + 0.45 * _UNIT.cone_length) / 0.03
+_LOWER_RADIUS = float(_UNIT.radius_at_depth(_LOWER_DEPTH * 0.03)) / 0.03 * 1.05
+
+
+def _tilted_axes(tilt: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
+    """(n, 3) fruit axes (calyx -> tip) inclined by ``tilt`` towards ``azimuth`` [rad] (as
+    ``_tilt_quaternion`` turns -z)."""
+    return np.column_stack([-np.sin(tilt) * np.cos(azimuth), -np.sin(tilt) * np.sin(azimuth), -np.cos(tilt)])
+
+
+@dataclass
+class _Candidates:
+    """n candidate berries as arrays (SI): what the overlap tests and ``BerrySpec`` need."""
+
+    diameter: np.ndarray
+    anchor: np.ndarray  # (n, 3)
+    stem_length: np.ndarray
+    stem_diameter: np.ndarray
+    tilt: np.ndarray
+    tilt_azimuth: np.ndarray
+
+    def spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 2, 3) centres and (n, 2) radii [m] of two spheres covering each fruit at its start pose."""
+        calyx = self.anchor - np.outer(self.stem_length, [0.0, 0.0, 1.0])
+        axis = _tilted_axes(self.tilt, self.tilt_azimuth)
+        d = self.diameter[:, None]
+        centres = calyx[:, None, :] + axis[:, None, :] * (d * np.array([_SHOULDER_DEPTH, _LOWER_DEPTH]))[:, :, None]
+        radii = d * np.array([0.5, _LOWER_RADIUS])
+        return centres, radii
+
+    def spec(self, i: int, ripe: bool) -> BerrySpec:
+        return BerrySpec(
+            shoulder_diameter=float(self.diameter[i]), ripe=ripe, anchor=tuple(float(v) for v in self.anchor[i]),
+            stem_length=float(self.stem_length[i]), stem_diameter=float(self.stem_diameter[i]),
+            tilt=float(self.tilt[i]), tilt_azimuth=float(self.tilt_azimuth[i]),
+        )
+
+
+def _candidates(rng, cfg, n: int, ripe: bool, x: np.ndarray, y: np.ndarray, calyx_z: np.ndarray | None) -> _Candidates:
+    """n candidate berries hanging from (x, y, truss); ``calyx_z`` None draws the stem length."""
+    d = _ripe_diameters(rng, cfg, n) if ripe else mm(_uniforms(rng, cfg["unripe_diameter_mm"], n))
+    stem_len = mm(_uniforms(rng, cfg["stem_length_mm"], n)) if calyx_z is None else GUTTER_UNDERSIDE - calyx_z
+    return _Candidates(
+        diameter=d, anchor=np.column_stack([x, y, np.full(n, GUTTER_UNDERSIDE)]), stem_length=stem_len,
+        stem_diameter=mm(_uniforms(rng, cfg["stem_diameter_mm"], n)),
+        tilt=deg(_uniforms(rng, cfg["berry_tilt_deg"], n)), tilt_azimuth=rng.uniform(0.0, 2.0 * math.pi, n),
+    )
 
 
 class _Occupancy:
@@ -91,111 +138,99 @@ class _Occupancy:
         self.radii = np.zeros(0)
         self.stems = np.zeros((0, 4))  # x, y, calyx z, radius + clearance
 
-    def add(self, spec: BerrySpec) -> None:
-        sph = _spheres(spec)
-        self.centres = np.vstack([self.centres, [c for c, _ in sph]])
-        self.radii = np.concatenate([self.radii, [r for _, r in sph]])
-        top = spec.anchor
-        self.stems = np.vstack([self.stems, [top[0], top[1], top[2] - spec.stem_length,
-                                             spec.stem_diameter + _CLEARANCE]])
+    def add(self, cand: _Candidates, i: int) -> None:
+        centres, radii = cand.spheres()
+        self.centres = np.vstack([self.centres, centres[i]])
+        self.radii = np.concatenate([self.radii, radii[i]])
+        top = cand.anchor[i]
+        self.stems = np.vstack([self.stems, [top[0], top[1], top[2] - cand.stem_length[i],
+                                             cand.stem_diameter[i] + _CLEARANCE]])
 
-    def berry_fits(self, spec: BerrySpec) -> bool:
-        sph = _spheres(spec)
-        for c, r in sph:
-            if np.any(np.linalg.norm(self.centres - c, axis=1) < self.radii + r + _CLEARANCE):
-                return False
-            # another berry's peduncle through this fruit
-            horiz = np.hypot(self.stems[:, 0] - c[0], self.stems[:, 1] - c[1])
-            if np.any((c[2] + r > self.stems[:, 2]) & (horiz < r + self.stems[:, 3])):
-                return False
+    def berries_fit(self, cand: _Candidates) -> np.ndarray:
+        """Which candidates keep ``_CLEARANCE`` from every placed fruit and peduncle."""
+        c, r = cand.spheres()  # (n, 2, 3), (n, 2)
+        gap = np.linalg.norm(c[:, :, None, :] - self.centres[None, None], axis=-1)  # (n, 2, m)
+        hit = np.any(gap < r[:, :, None] + self.radii[None, None] + _CLEARANCE, axis=(1, 2))
+        # another berry's peduncle through this fruit
+        horiz = np.hypot(c[:, :, None, 0] - self.stems[None, None, :, 0], c[:, :, None, 1] - self.stems[None, None, :, 1])
+        hit |= np.any((c[:, :, None, 2] + r[:, :, None] > self.stems[None, None, :, 2])
+                      & (horiz < r[:, :, None] + self.stems[None, None, :, 3]), axis=(1, 2))
         # this berry's peduncle through another fruit
-        top = spec.anchor
-        calyx_z = top[2] - spec.stem_length
-        horiz = np.hypot(self.centres[:, 0] - top[0], self.centres[:, 1] - top[1])
-        return not np.any((self.centres[:, 2] + self.radii > calyx_z)
-                          & (horiz < self.radii + spec.stem_diameter + _CLEARANCE))
+        top = cand.anchor
+        calyx_z = top[:, 2] - cand.stem_length
+        horiz = np.hypot(self.centres[None, :, 0] - top[:, None, 0], self.centres[None, :, 1] - top[:, None, 1])
+        hit |= np.any((self.centres[None, :, 2] + self.radii[None] > calyx_z[:, None])
+                      & (horiz < self.radii[None] + cand.stem_diameter[:, None] + _CLEARANCE), axis=1)
+        return ~hit
 
-    def leaf_fits(self, leaf: LeafSpec) -> bool:
-        rot = _euler_to_matrix(leaf.euler)
-        normal = rot[:, 2]
-        centre = np.array(leaf.centre)
-        half_diag = math.hypot(leaf.size / 2.0, 0.4 * leaf.size)
-        off = self.centres - centre
-        across = off @ normal
-        along = np.linalg.norm(off - across[:, None] * normal, axis=1)
-        if np.any((np.abs(across) < self.radii + _CLEARANCE) & (along < half_diag + self.radii)):
-            return False
-        horiz = np.hypot(self.stems[:, 0] - centre[0], self.stems[:, 1] - centre[1])
-        return not np.any((self.stems[:, 2] < centre[2] + half_diag) & (horiz < half_diag))
+    def leaves_fit(self, centre: np.ndarray, size: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        """Which candidate leaves (centres (n, 3), sizes (n,), unit normals (n, 3)) cross no fruit and no peduncle."""
+        half_diag = np.hypot(size / 2.0, 0.4 * size)
+        off = self.centres[None] - centre[:, None]  # (n, m, 3)
+        across = np.einsum("nmk,nk->nm", off, normal)
+        along = np.linalg.norm(off - across[..., None] * normal[:, None], axis=-1)
+        hit = np.any((np.abs(across) < self.radii[None] + _CLEARANCE) & (along < half_diag[:, None] + self.radii[None]),
+                     axis=1)
+        horiz = np.hypot(self.stems[None, :, 0] - centre[:, None, 0], self.stems[None, :, 1] - centre[:, None, 1])
+        hit |= np.any((self.stems[None, :, 2] < (centre[:, 2] + half_diag)[:, None]) & (horiz < half_diag[:, None]),
+                      axis=1)
+        return ~hit
 
 
-def _euler_to_matrix(euler) -> np.ndarray:
-    r, p, y = euler
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
+def _leaf_normals(euler: np.ndarray) -> np.ndarray:
+    """(n, 3) plate normals (the rotated z axis) of roll-pitch-yaw angles ``euler`` (n, 3) [rad]."""
+    r, p, y = euler[:, 0], euler[:, 1], euler[:, 2]
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.column_stack([cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr])
 
 
 def _sample_cluster(cfg: dict, rng: np.random.Generator, x0: float, occupied: _Occupancy):
-    """One cluster: its target hanging at world x = ``x0``, the neighbours and leaves around it."""
-    anchor_z = GUTTER_UNDERSIDE
+    """One cluster: its target hanging at world x = ``x0``, the neighbours and leaves around it.
 
-    def berry(ripe: bool, x: float, y: float, calyx_z: float | None) -> BerrySpec:
-        d = _ripe_diameter(rng, cfg) if ripe else mm(_uniform(rng, cfg["unripe_diameter_mm"]))
-        stem_len = mm(_uniform(rng, cfg["stem_length_mm"])) if calyx_z is None else anchor_z - calyx_z
-        return BerrySpec(
-            shoulder_diameter=d,
-            ripe=ripe,
-            anchor=(x, y, anchor_z),
-            stem_length=stem_len,
-            stem_diameter=mm(_uniform(rng, cfg["stem_diameter_mm"])),
-            tilt=deg(_uniform(rng, cfg["berry_tilt_deg"])),
-            tilt_azimuth=float(rng.uniform(0.0, 2.0 * math.pi)),
-        )
-
-    target = berry(True, x0, 0.0, None)
-    berries = [target]
-    occupied.add(target)
-    target_calyx_z = anchor_z - target.stem_length
+    Each neighbour and leaf is drawn by rejection: ``_PLACEMENT_TRIES`` candidates at once,
+    the first that fits is taken (none fitting: that neighbour or leaf is left out)."""
+    n = _PLACEMENT_TRIES
+    target = _candidates(rng, cfg, 1, True, np.array([x0]), np.zeros(1), None)
+    berries = [target.spec(0, True)]
+    occupied.add(target, 0)
+    target_calyx_z = GUTTER_UNDERSIDE - target.stem_length[0]
     n_neighbours = int(rng.integers(cfg["neighbours"][0], cfg["neighbours"][1] + 1))
     min_stem = mm(cfg["stem_length_mm"][0]) * 0.5
     for _ in range(n_neighbours):
         ripe = bool(rng.random() >= cfg["unripe_fraction"])
-        for _try in range(_PLACEMENT_TRIES):
-            dist = mm(_uniform(rng, cfg["neighbour_distance_mm"]))
-            ang = float(rng.uniform(0.0, 2.0 * math.pi))
-            calyx_z = target_calyx_z + mm(_uniform(rng, cfg["neighbour_height_mm"]))
-            if anchor_z - calyx_z < min_stem:
-                continue
-            cand = berry(ripe, x0 + dist * math.cos(ang), dist * math.sin(ang), calyx_z)
-            if occupied.berry_fits(cand):
-                berries.append(cand)
-                occupied.add(cand)
-                break
-    shoulder = _spheres(target)[0][0]
+        dist = mm(_uniforms(rng, cfg["neighbour_distance_mm"], n))
+        ang = rng.uniform(0.0, 2.0 * math.pi, n)
+        calyx_z = target_calyx_z + mm(_uniforms(rng, cfg["neighbour_height_mm"], n))
+        cand = _candidates(rng, cfg, n, ripe, x0 + dist * np.cos(ang), dist * np.sin(ang), calyx_z)
+        ok = (GUTTER_UNDERSIDE - calyx_z >= min_stem) & occupied.berries_fit(cand)
+        if ok.any():
+            i = int(np.argmax(ok))
+            berries.append(cand.spec(i, ripe))
+            occupied.add(cand, i)
+    shoulder = target.spheres()[0][0, 0]
     leaves: list[LeafSpec] = []
     n_leaves = int(rng.integers(cfg["leaves"][0], cfg["leaves"][1] + 1))
     for _ in range(n_leaves):
-        for _try in range(_PLACEMENT_TRIES):
-            dist = mm(_uniform(rng, cfg["leaf_distance_mm"]))
-            ang = float(rng.uniform(0.0, 2.0 * math.pi))
-            z = shoulder[2] + mm(_uniform(rng, cfg["leaf_height_mm"]))
-            leaf = LeafSpec(
-                centre=(x0 + dist * math.cos(ang), dist * math.sin(ang), z),
-                size=mm(_uniform(rng, cfg["leaf_size_mm"])),
-                euler=(float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.6, 0.6)), float(rng.uniform(0, math.pi))),
-            )
-            if occupied.leaf_fits(leaf) and all(
-                np.linalg.norm(np.array(leaf.centre) - np.array(o.centre)) > 0.5 * (leaf.size + o.size) for o in leaves
-            ):
-                leaves.append(leaf)
-                break
+        dist = mm(_uniforms(rng, cfg["leaf_distance_mm"], n))
+        ang = rng.uniform(0.0, 2.0 * math.pi, n)
+        centre = np.column_stack([x0 + dist * np.cos(ang), dist * np.sin(ang),
+                                  shoulder[2] + mm(_uniforms(rng, cfg["leaf_height_mm"], n))])
+        size = mm(_uniforms(rng, cfg["leaf_size_mm"], n))
+        euler = np.column_stack([rng.uniform(-0.6, 0.6, n), rng.uniform(-0.6, 0.6, n), rng.uniform(0, math.pi, n)])
+        ok = occupied.leaves_fit(centre, size, _leaf_normals(euler))
+        for o in leaves:
+            ok &= np.linalg.norm(centre - np.array(o.centre), axis=1) > 0.5 * (size + o.size)
+        if ok.any():
+            i = int(np.argmax(ok))
+            leaves.append(LeafSpec(centre=tuple(float(v) for v in centre[i]), size=float(size[i]),
+                                   euler=tuple(float(v) for v in euler[i])))
     return berries, leaves
+
+
+def scene_capacity(cfg: dict) -> tuple[int, int]:
+    """The most (berries, leaves) a scene drawn from the validated config ``cfg`` can hold."""
+    clusters = cfg["clusters"][1]
+    return clusters * (1 + cfg["neighbours"][1]), clusters * cfg["leaves"][1]
 
 
 def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:

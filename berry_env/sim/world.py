@@ -1,10 +1,22 @@
 """The simulated world: one Bullet client with the row, the berries, the leaves and the gripper.
 
 ``BerryWorld`` owns its own ``BulletClient`` (never the module-level ``pybullet``
-calls, which go to client 0 and would couple envs).  ``reset`` rebuilds the
-world from scratch with ``resetSimulation``, so no solver or broadphase state
-survives from one episode into the next: the same scene and actions give the
-same episode, in this process or a fresh one.
+calls, which go to client 0 and would couple envs).  It builds its bodies once
+(ground, gutter, gripper and pools of berry and leaf bodies, see
+``berry_env.sim.plant``) and reuses them: ``reset`` parks the last episode's
+bodies, restores Bullet's state saved right after the build, and scales and
+places the new scene's bodies.  Nothing of an episode reaches the next:
+
+* every pooled body is parked exactly as built (scale, mass properties, sleep flags);
+* the broadphase is Bullet's simple one, which keeps no pairs of bodies that no
+  longer overlap (the default tree broadphase drops them lazily, a few each step,
+  so the contact islands of an episode would depend on the episodes before);
+* contact pairs are dropped with all bodies apart, then ``restoreState`` resets
+  the solver's caches; the gripper's joints and motors are all set again;
+* Bullet's per-body rest timer is zeroed in the first step (see ``_enable_sleeping``).
+
+So the same scene and actions give the same episode, bit for bit, whatever ran
+before in this process or in a fresh one (tested).
 """
 
 from __future__ import annotations
@@ -19,12 +31,14 @@ from pybullet_utils.bullet_client import BulletClient
 from berry_env.berry.shape import BerryShape
 from berry_env.gripper.geometry import GripperGeometry
 from berry_env.perception.ir_sensor import REFLECTANCE, AmbientLight, IRCalibration, IRSensorSpec, read_counts
-from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, TRAPDOOR_LINK, GripperBody
-from berry_env.sim.plant import BerryBody, build_berry, build_leaf, _quat_rotate
+from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, MOUNT_ROOT, TRAPDOOR_LINK, GripperBody
+from berry_env.sim.plant import (
+    REFERENCE_DIAMETER, BerryBody, _quat_rotate, create_berry_body, create_leaf_body, park, place_berry, place_leaf,
+)
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 
-COLLIDE_DEFAULT, COLLIDE_FRUIT, COLLIDE_GROUND, COLLIDE_STEM, COLLIDE_LEAF, COLLIDE_ALL = 1, 8, 16, 32, 64, -1
+COLLIDE_DEFAULT, COLLIDE_FRUIT, COLLIDE_GROUND, COLLIDE_LEAF, COLLIDE_ALL = 1, 8, 16, 64, -1
 """Bullet collision filter bits: a pair collides if each one's group meets the other's mask."""
 
 GRAVITY = 9.81
@@ -67,6 +81,13 @@ PUNNET_SIZE = (0.18, 0.12, 0.05)
 
 FINGER_SETTLE_TIME = 0.1
 """[s] pause with the fingers closed before the cutter runs."""
+
+
+_GRIPPER_PARK = np.array([-5.0, -5.0, 1.0])
+"""[m] where the gripper waits between episodes: away from every other body (see ``_recycle``)."""
+_NO_WORKSPACE = (np.full(3, -np.inf), np.full(3, np.inf))
+_LEAF_BUILD_SIZE = 0.05
+"""[m] size the pooled leaves are built at (and parked at, well apart); each episode scales them."""
 
 
 @dataclass
@@ -159,58 +180,52 @@ class BerryWorld:
         self.led_filter = led_filter
         self.visual = visual or gui
         self.client = _CachedBulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        if not self.visual:  # no images wanted: the renderer plugin only costs time per body built
+            self.client.unloadPlugin(self.client.loadPlugin("tinyRendererPlugin"))
         if calibration == "ideal":
             self.calibration = IRCalibration.ideal(ir_spec)
         else:
             self.calibration = IRCalibration.measure(np.random.default_rng(CALIBRATION_SEED), ir_spec)
         self.gripper: GripperBody | None = None
+        self._pools: tuple[int, int, bool] | None = None
+        self._berry_pool: list[tuple[int, float]] = []
+        self._leaf_pool: list[tuple[int, float]] = []
         self.berries: list[BerryBody] = []
         self.leaves: list[tuple[int, int]] = []
         self.sim_time = 0.0
         self.closed = False
 
     # ------------------------------------------------------------------ reset
-    def reset(self, scene: SceneSpec, rng: np.random.Generator, punnet: bool = False) -> Detection:
-        """Rebuild the world for ``scene`` (with a punnet to empty the container into, if asked);
-        returns the camera's detection of the target (berry 0)."""
+    def reset(self, scene: SceneSpec, rng: np.random.Generator, punnet: bool = False,
+              capacity: tuple[int, int] = (0, 0)) -> Detection:
+        """Set the world up for ``scene`` (with a punnet to empty the container into, if asked);
+        returns the camera's detection of the target (berry 0).
+
+        The world holds pools of at least ``capacity`` = (berries, leaves) bodies (the most its
+        scene config can ask for, so the pools, and with them the episode, do not depend on the
+        episodes before).  A world built for the same pools is reused: the bodies of the last
+        episode are parked, Bullet's state is restored to the one saved right after building
+        (``restoreState``: contact caches and solver warm starts included), and the scene's bodies
+        are scaled and placed.  A world with visuals (render modes, depth images) is rebuilt every
+        episode instead, since visual shapes cannot be rescaled.
+        """
         c = self.client
-        c.resetSimulation()
-        c.setPhysicsEngineParameter(
-            fixedTimeStep=self.sim.control_period,
-            numSubSteps=self.sim.substeps,
-            numSolverIterations=self.sim.solver_iterations,
-            deterministicOverlappingPairs=1,
-        )
-        c.setGravity(0.0, 0.0, -GRAVITY)
+        n_berries, n_leaves = len(scene.berries), len(scene.leaves)
+        pools = (max(capacity[0], n_berries), max(capacity[1], n_leaves), bool(punnet))
+        if self.visual or pools != self._pools:
+            self._build(pools, scene)
+        self._recycle()  # also after a build: a fresh world and a reused one must start alike
+        self.scene = scene
         if self.visual:
             c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 0)
-        self.scene = scene
-        # the ground as a thin box, not a plane: a plane's infinite bounding box would pair it
-        # with every body in the broadphase (measured: 40 % of the step time)
-        ground_half = [1.0, 1.0, 0.01]
-        ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=[0.45, 0.36, 0.25, 1]) if self.visual else -1
-        self.ground = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=ground_half), ground_vis,
-                                        [0, 0, -ground_half[2]])
-        half = [0.6, GUTTER_WIDTH / 2.0, GUTTER_DEPTH / 2.0]
-        gutter_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=[0.9, 0.9, 0.9, 1]) if self.visual else -1
-        self.gutter = c.createMultiBody(
-            0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=half), gutter_vis,
-            [0.0, GUTTER_WIDTH / 2.0 + 0.01, GUTTER_UNDERSIDE + GUTTER_DEPTH / 2.0],
-        )
-        self.punnet = self._build_punnet() if punnet else None
-        self.berries = [build_berry(c, spec, self.materials, self.visual) for spec in scene.berries]
-        # The ground collides with fruit only.  With the default filter the ground and the
-        # gripper multibody (which never comes near it) cost 60 % of every step in Bullet 3.2.7
-        # (measured in benchmarks/env_speed.py's history; cause inside Bullet not found).
-        c.setCollisionFilterGroupMask(self.ground, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
-        # peduncles touch the gripper and fruit, not each other or the leaves (ours: saves
-        # contact pairs in dense trusses; a peduncle is 2 mm thick and bends in reality)
-        for b in self.berries:
-            c.setCollisionFilterGroupMask(b.uid, -1, COLLIDE_DEFAULT | COLLIDE_FRUIT, COLLIDE_ALL)
-            c.setCollisionFilterGroupMask(b.uid, 0, COLLIDE_STEM, COLLIDE_DEFAULT | COLLIDE_FRUIT)
-        self.leaves = [build_leaf(c, spec, self.materials, self.visual) for spec in scene.leaves]
-        for uid, _ in self.leaves:
-            c.setCollisionFilterGroupMask(uid, -1, COLLIDE_LEAF, COLLIDE_ALL & ~(COLLIDE_STEM | COLLIDE_GROUND))
+        self.berries = []
+        for k, spec in enumerate(scene.berries):
+            uid, built_scale = self._berry_pool[k]
+            self.berries.append(place_berry(c, uid, spec, self.materials, built_scale))
+        self.leaves = []
+        for k, spec in enumerate(scene.leaves):
+            uid, built_size = self._leaf_pool[k]
+            self.leaves.append((uid, place_leaf(c, uid, spec, self.materials, built_size)))
         self.berry_index = {b.uid: i for i, b in enumerate(self.berries)}
         self._com_offsets = np.array([b.com_offset for b in self.berries])
         self._fruit_axes = np.array([b.fruit_axis for b in self.berries])
@@ -228,12 +243,7 @@ class BerryWorld:
         start = axis + np.array([0.0, 0.0, tip_z - scene.start_below - g.closed_tip_height])
         self.workspace_low = detection.shoulder_centre + np.array([-0.2, -0.2, -0.30])
         self.workspace_high = detection.shoulder_centre + np.array([0.2, 0.2, 0.10])
-        self.gripper = GripperBody(
-            c, g, self.servo_spec, self.mount_spec, self.materials, start, self.workspace_low, self.workspace_high,
-            self.visual,
-        )
-        for link in (2, *FINGER_LINKS, TRAPDOOR_LINK):
-            c.setCollisionFilterGroupMask(self.gripper.uid, link, COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND)
+        self.gripper.reset(start, self.workspace_low, self.workspace_high)
         self.gripper.command(np.zeros(3), 0.0)
         self.detection = detection
         self.ambient = AmbientLight(
@@ -245,6 +255,87 @@ class BerryWorld:
         if self.visual:
             c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 1)
         return detection
+
+    def _build(self, pools: tuple[int, int, bool], scene: SceneSpec) -> None:
+        """Build the world from scratch: ground, gutter, (punnet), gripper and the body pools,
+        then save Bullet's state for ``_recycle``."""
+        c = self.client
+        n_berries, n_leaves, punnet = pools
+        c.resetSimulation(c.RESET_USE_SIMPLE_BROADPHASE)
+        c.setPhysicsEngineParameter(
+            fixedTimeStep=self.sim.control_period,
+            numSubSteps=self.sim.substeps,
+            numSolverIterations=self.sim.solver_iterations,
+            deterministicOverlappingPairs=1,
+        )
+        c.setGravity(0.0, 0.0, -GRAVITY)
+        if self.visual:
+            c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 0)
+        # the ground as a thin box, not a plane: a plane's infinite bounding box would pair it
+        # with every body in the broadphase (measured: 40 % of the step time)
+        ground_half = [1.0, 1.0, 0.01]
+        ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=[0.45, 0.36, 0.25, 1]) if self.visual else -1
+        self.ground = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=ground_half), ground_vis,
+                                        [0, 0, -ground_half[2]])
+        half = [0.6, GUTTER_WIDTH / 2.0, GUTTER_DEPTH / 2.0]
+        gutter_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=[0.9, 0.9, 0.9, 1]) if self.visual else -1
+        self.gutter = c.createMultiBody(
+            0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=half), gutter_vis,
+            [0.0, GUTTER_WIDTH / 2.0 + 0.01, GUTTER_UNDERSIDE + GUTTER_DEPTH / 2.0],
+        )
+        self.punnet = self._build_punnet() if punnet else None
+        # The ground collides with fruit only.  With the default filter the ground and the
+        # gripper multibody (which never comes near it) cost 60 % of every step in Bullet 3.2.7
+        # (measured in benchmarks/env_speed.py's history; cause inside Bullet not found).
+        c.setCollisionFilterGroupMask(self.ground, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
+        self.gripper = GripperBody(
+            c, self.geometry, self.servo_spec, self.mount_spec, self.materials, _GRIPPER_PARK, *_NO_WORKSPACE,
+            self.visual,
+        )
+        for link in (2, *FINGER_LINKS, TRAPDOOR_LINK):
+            c.setCollisionFilterGroupMask(self.gripper.uid, link, COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND)
+        if self.visual:  # bodies built at this episode's sizes and colours, scale 1 when placed
+            self._berry_pool = [(create_berry_body(c, k, b.shoulder_diameter, b.ripe, True), b.shoulder_diameter)
+                                for k, b in enumerate(scene.berries)]
+            self._leaf_pool = [(create_leaf_body(c, k, self.materials, lf.size, True), lf.size)
+                               for k, lf in enumerate(scene.leaves)]
+        else:  # the reference bodies, scaled when placed
+            self._berry_pool = [(create_berry_body(c, k, REFERENCE_DIAMETER, True, False),
+                                 REFERENCE_DIAMETER) for k in range(n_berries)]
+            self._leaf_pool = [(create_leaf_body(c, k, self.materials, _LEAF_BUILD_SIZE, False), _LEAF_BUILD_SIZE)
+                               for k in range(n_leaves)]
+        for k, (uid, _) in enumerate(self._berry_pool):
+            c.setCollisionFilterGroupMask(uid, -1, COLLIDE_DEFAULT | COLLIDE_FRUIT, COLLIDE_ALL)
+            park(c, uid, k, 0)
+        for k, (uid, _) in enumerate(self._leaf_pool):
+            c.setCollisionFilterGroupMask(uid, -1, COLLIDE_LEAF, COLLIDE_ALL & ~COLLIDE_GROUND)
+            park(c, uid, k, 1)
+        self._saved_state = c.saveState()
+        self._pools = pools
+        self.berries, self.leaves = [], []
+
+    def _recycle(self) -> None:
+        """Take the last episode's bodies off the plant and back to their parking places, and
+        Bullet back to its state right after ``_build``."""
+        c = self.client
+        for uid, cons in reversed(self.leaves):
+            c.removeConstraint(cons)
+        for b in reversed(self.berries):
+            if b.attached:
+                c.removeConstraint(b.constraint)
+        for k in reversed(range(len(self.leaves))):
+            park(c, self._leaf_pool[k][0], k, 1)
+        for k in reversed(range(len(self.berries))):
+            park(c, self._berry_pool[k][0], k, 0)
+        self.berries, self.leaves = [], []
+        self.gripper.reset(_GRIPPER_PARK, *_NO_WORKSPACE)
+        # with everything apart, one collision pass drops every contact pair and its cached
+        # contact points, and one step with every motor at zero force zeroes the impulses the
+        # solver warm-starts the gripper's motors from (both would otherwise carry the last
+        # episode into this one, measured); then every body goes back to its saved state
+        c.performCollisionDetection()
+        c.stepSimulation()
+        c.restoreState(self._saved_state)
 
     def _build_punnet(self) -> int:
         """A static open tray at ``PUNNET_CENTRE`` (a compound of a floor and four walls)."""
@@ -357,11 +448,23 @@ class BerryWorld:
             gr.update_finger_torques(self._joints[FINGER_LINKS[0] : FINGER_LINKS[-1] + 1])
             gr.apply(dt, self._joints[:3].tolist())
             c.stepSimulation()
+            if self.sim_time == 0.0:
+                self._enable_sleeping()
             self.sim_time += dt
             self._fruit_cache = None
             self._joints = gr.joint_positions()
             self._check_press()
         self._check_released()
+
+    def _enable_sleeping(self) -> None:
+        """Let the placed berries and leaves fall asleep once at rest (Bullet then skips them).
+
+        Placed bodies start with sleeping disabled for the first period: that zeroes Bullet's
+        per-body rest timer, which would otherwise carry over from the episode the pooled body
+        served before (and change this episode's results in the last bits, measured)."""
+        c = self.client
+        for uid in [b.uid for b in self.berries] + [uid for uid, _ in self.leaves]:
+            c.changeDynamics(uid, -1, activationState=c.ACTIVATION_STATE_ENABLE_SLEEPING)
 
     def _check_press(self) -> None:
         """Bruising: total normal force of gripper parts on each berry's fruit."""
@@ -433,7 +536,7 @@ class BerryWorld:
             if uid == self.gripper.uid:
                 refl[k] = REFLECTANCE["finger"]
             elif uid in self.berry_index:
-                refl[k] = REFLECTANCE["berry"] if h[1] == -1 else REFLECTANCE["stem"]
+                refl[k] = REFLECTANCE["berry"]
             elif uid in self.leaf_uids:
                 refl[k] = REFLECTANCE["leaf"]
             else:
@@ -479,10 +582,10 @@ class BerryWorld:
         return cut
 
     def _stem_top(self, i: int) -> np.ndarray:
+        """[m] world position of berry i's peduncle top (at the truss while it hangs)."""
         b = self.berries[i]
-        state = self.client.getLinkState(b.uid, 0)
-        centre, orn = np.array(state[4]), np.array(state[5])
-        return centre + _quat_rotate(orn, np.array([0.0, 0.0, b.spec.stem_length / 2.0]))
+        com, orn = self.client.getBasePositionAndOrientation(b.uid)
+        return np.asarray(com) + _quat_rotate(orn, b.stem_top)
 
     def release_berry(self, i: int, stem_left: float) -> None:
         """Free berry i from its plant as a cut at ``stem_left`` [m] above its calyx would."""
@@ -492,9 +595,6 @@ class BerryWorld:
         c.removeConstraint(b.constraint)
         c.changeDynamics(b.uid, -1, activationState=c.ACTIVATION_STATE_WAKE_UP)  # a resting berry may sleep
         b.attached = False
-        c.setCollisionFilterGroupMask(b.uid, 0, 0, 0)
-        if self.visual:
-            c.changeVisualShape(b.uid, 0, rgbaColor=[0, 0, 0, 0])
         st = self.state
         st.cut[i] = True
         st.container_order.append(i)
