@@ -29,6 +29,7 @@ GUTTER_WIDTH = 0.25
 """[m] width of the gutter (world y from 0 to this).  Ours."""
 
 _PLACEMENT_TRIES = 200  # rejection-sampling attempts per neighbour or leaf before giving up
+_CANDIDATES_PER_DRAW = 20  # candidates tested at once (ours: most neighbours fit within 20 tries)
 _CLEARANCE = mm(3.0)  # [m] minimum gap between bodies at the start of an episode
 
 
@@ -83,6 +84,8 @@ _UNIT = BerryShape(0.03)
 _SHOULDER_DEPTH = _UNIT.shoulder_depth / 0.03
 _LOWER_DEPTH = (_UNIT.top_length + 0.45 * _UNIT.cone_length) / 0.03
 _LOWER_RADIUS = float(_UNIT.radius_at_depth(_LOWER_DEPTH * 0.03)) / 0.03 * 1.05
+_SPHERE_DEPTHS = np.array([_SHOULDER_DEPTH, _LOWER_DEPTH])  # below the calyx, per m of diameter
+_SPHERE_RADII = np.array([0.5, _LOWER_RADIUS])  # per m of diameter
 
 
 def _tilted_axes(tilt: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
@@ -102,14 +105,14 @@ class _Candidates:
     tilt: np.ndarray
     tilt_azimuth: np.ndarray
 
-    def spheres(self) -> tuple[np.ndarray, np.ndarray]:
-        """(n, 2, 3) centres and (n, 2) radii [m] of two spheres covering each fruit at its start pose."""
-        calyx = self.anchor - np.outer(self.stem_length, [0.0, 0.0, 1.0])
+    def __post_init__(self) -> None:
+        # two spheres covering each fruit at its start pose: (n, 2, 3) centres and (n, 2) radii [m]
+        calyx = self.anchor.copy()
+        calyx[:, 2] -= self.stem_length
         axis = _tilted_axes(self.tilt, self.tilt_azimuth)
         d = self.diameter[:, None]
-        centres = calyx[:, None, :] + axis[:, None, :] * (d * np.array([_SHOULDER_DEPTH, _LOWER_DEPTH]))[:, :, None]
-        radii = d * np.array([0.5, _LOWER_RADIUS])
-        return centres, radii
+        self.centres = calyx[:, None, :] + axis[:, None, :] * (d * _SPHERE_DEPTHS)[:, :, None]
+        self.radii = d * _SPHERE_RADII
 
     def spec(self, i: int, ripe: bool) -> BerrySpec:
         return BerrySpec(
@@ -139,16 +142,15 @@ class _Occupancy:
         self.stems = np.zeros((0, 4))  # x, y, calyx z, radius + clearance
 
     def add(self, cand: _Candidates, i: int) -> None:
-        centres, radii = cand.spheres()
-        self.centres = np.vstack([self.centres, centres[i]])
-        self.radii = np.concatenate([self.radii, radii[i]])
+        self.centres = np.vstack([self.centres, cand.centres[i]])
+        self.radii = np.concatenate([self.radii, cand.radii[i]])
         top = cand.anchor[i]
         self.stems = np.vstack([self.stems, [top[0], top[1], top[2] - cand.stem_length[i],
                                              cand.stem_diameter[i] + _CLEARANCE]])
 
     def berries_fit(self, cand: _Candidates) -> np.ndarray:
         """Which candidates keep ``_CLEARANCE`` from every placed fruit and peduncle."""
-        c, r = cand.spheres()  # (n, 2, 3), (n, 2)
+        c, r = cand.centres, cand.radii  # (n, 2, 3), (n, 2)
         gap = np.linalg.norm(c[:, :, None, :] - self.centres[None, None], axis=-1)  # (n, 2, m)
         hit = np.any(gap < r[:, :, None] + self.radii[None, None] + _CLEARANCE, axis=(1, 2))
         # another berry's peduncle through this fruit
@@ -187,43 +189,48 @@ def _leaf_normals(euler: np.ndarray) -> np.ndarray:
 def _sample_cluster(cfg: dict, rng: np.random.Generator, x0: float, occupied: _Occupancy):
     """One cluster: its target hanging at world x = ``x0``, the neighbours and leaves around it.
 
-    Each neighbour and leaf is drawn by rejection: ``_PLACEMENT_TRIES`` candidates at once,
-    the first that fits is taken (none fitting: that neighbour or leaf is left out)."""
-    n = _PLACEMENT_TRIES
+    Each neighbour and leaf is drawn by rejection, ``_CANDIDATES_PER_DRAW`` candidates at a time:
+    the first that fits is taken; none fitting in ``_PLACEMENT_TRIES``, it is left out."""
     target = _candidates(rng, cfg, 1, True, np.array([x0]), np.zeros(1), None)
     berries = [target.spec(0, True)]
     occupied.add(target, 0)
     target_calyx_z = GUTTER_UNDERSIDE - target.stem_length[0]
     n_neighbours = int(rng.integers(cfg["neighbours"][0], cfg["neighbours"][1] + 1))
     min_stem = mm(cfg["stem_length_mm"][0]) * 0.5
+    n = _CANDIDATES_PER_DRAW
     for _ in range(n_neighbours):
         ripe = bool(rng.random() >= cfg["unripe_fraction"])
-        dist = mm(_uniforms(rng, cfg["neighbour_distance_mm"], n))
-        ang = rng.uniform(0.0, 2.0 * math.pi, n)
-        calyx_z = target_calyx_z + mm(_uniforms(rng, cfg["neighbour_height_mm"], n))
-        cand = _candidates(rng, cfg, n, ripe, x0 + dist * np.cos(ang), dist * np.sin(ang), calyx_z)
-        ok = (GUTTER_UNDERSIDE - calyx_z >= min_stem) & occupied.berries_fit(cand)
-        if ok.any():
-            i = int(np.argmax(ok))
-            berries.append(cand.spec(i, ripe))
-            occupied.add(cand, i)
-    shoulder = target.spheres()[0][0, 0]
+        for _draw in range(_PLACEMENT_TRIES // n):
+            dist = mm(_uniforms(rng, cfg["neighbour_distance_mm"], n))
+            ang = rng.uniform(0.0, 2.0 * math.pi, n)
+            calyx_z = target_calyx_z + mm(_uniforms(rng, cfg["neighbour_height_mm"], n))
+            cand = _candidates(rng, cfg, n, ripe, x0 + dist * np.cos(ang), dist * np.sin(ang), calyx_z)
+            ok = (GUTTER_UNDERSIDE - calyx_z >= min_stem) & occupied.berries_fit(cand)
+            if ok.any():
+                i = int(np.argmax(ok))
+                berries.append(cand.spec(i, ripe))
+                occupied.add(cand, i)
+                break
+    shoulder = target.centres[0, 0]
     leaves: list[LeafSpec] = []
     n_leaves = int(rng.integers(cfg["leaves"][0], cfg["leaves"][1] + 1))
     for _ in range(n_leaves):
-        dist = mm(_uniforms(rng, cfg["leaf_distance_mm"], n))
-        ang = rng.uniform(0.0, 2.0 * math.pi, n)
-        centre = np.column_stack([x0 + dist * np.cos(ang), dist * np.sin(ang),
-                                  shoulder[2] + mm(_uniforms(rng, cfg["leaf_height_mm"], n))])
-        size = mm(_uniforms(rng, cfg["leaf_size_mm"], n))
-        euler = np.column_stack([rng.uniform(-0.6, 0.6, n), rng.uniform(-0.6, 0.6, n), rng.uniform(0, math.pi, n)])
-        ok = occupied.leaves_fit(centre, size, _leaf_normals(euler))
-        for o in leaves:
-            ok &= np.linalg.norm(centre - np.array(o.centre), axis=1) > 0.5 * (size + o.size)
-        if ok.any():
-            i = int(np.argmax(ok))
-            leaves.append(LeafSpec(centre=tuple(float(v) for v in centre[i]), size=float(size[i]),
-                                   euler=tuple(float(v) for v in euler[i])))
+        for _draw in range(_PLACEMENT_TRIES // n):
+            dist = mm(_uniforms(rng, cfg["leaf_distance_mm"], n))
+            ang = rng.uniform(0.0, 2.0 * math.pi, n)
+            centre = np.column_stack([x0 + dist * np.cos(ang), dist * np.sin(ang),
+                                      shoulder[2] + mm(_uniforms(rng, cfg["leaf_height_mm"], n))])
+            size = mm(_uniforms(rng, cfg["leaf_size_mm"], n))
+            euler = np.column_stack([rng.uniform(-0.6, 0.6, n), rng.uniform(-0.6, 0.6, n),
+                                     rng.uniform(0, math.pi, n)])
+            ok = occupied.leaves_fit(centre, size, _leaf_normals(euler))
+            for o in leaves:
+                ok &= np.linalg.norm(centre - np.array(o.centre), axis=1) > 0.5 * (size + o.size)
+            if ok.any():
+                i = int(np.argmax(ok))
+                leaves.append(LeafSpec(centre=tuple(float(v) for v in centre[i]), size=float(size[i]),
+                                       euler=tuple(float(v) for v in euler[i])))
+                break
     return berries, leaves
 
 

@@ -133,12 +133,13 @@ class EpisodeState:
 
 class _CachedBulletClient(BulletClient):
     """pybullet_utils' BulletClient, which builds a new ``functools.partial`` on every
-    attribute lookup; this one keeps each bound function after its first use (30 lookups
-    an env step).  Every call still goes to this client's own physics server."""
+    attribute lookup (and looks constants up through ``inspect``); this one keeps each bound
+    function and constant after its first use (30 lookups an env step, 70 a reset).  Every
+    call still goes to this client's own physics server."""
 
     def __getattr__(self, name):
         attribute = super().__getattr__(name)
-        if name != "disconnect" and callable(attribute):
+        if name != "disconnect":
             self.__dict__[name] = attribute
         return attribute
 
