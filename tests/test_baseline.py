@@ -134,23 +134,31 @@ def test_seeded_run_on_isolated_berries_picks():
 
 
 def test_harvest_controller_runs_a_row_end_to_end():
+    """Three rows (seeds 0-2, 3-4 clusters each): the controller picks every ripe berry but at
+    most one over the three, and every picked berry ends in the punnet."""
     from baselines.harvest_controller import HarvestController
 
     env = gym.make("berry_env/Harvest-v0")
+    picked = targets = in_punnet = 0
     try:
-        obs, info = env.reset(seed=1)
-        w = env.unwrapped.world
-        ctl = HarvestController(ir_spec=env.unwrapped.ir_spec, calibration=w.calibration,
-                                capacity=w.scene.container_capacity)
-        while True:
-            action, _ = ctl.predict(obs)
-            obs, _, term, trunc, info = env.step(action)
-            if term or trunc:
-                break
-        assert term and not trunc
-        assert info["berries_picked"] == info["targets"] >= 3
-        assert info["in_punnet"] >= info["targets"] - 1
-        assert 3.0 < info["picking_time_s"] / info["berries_picked"] < 15.0
+        for seed in range(3):
+            obs, info = env.reset(seed=seed)
+            w = env.unwrapped.world
+            ctl = HarvestController(ir_spec=env.unwrapped.ir_spec, calibration=w.calibration,
+                                    capacity=w.scene.container_capacity)
+            while True:
+                action, _ = ctl.predict(obs)
+                obs, _, term, trunc, info = env.step(action)
+                if term or trunc:
+                    break
+            assert term and not trunc
+            assert info["targets"] >= 3
+            assert 3.0 < info["picking_time_s"] / info["berries_picked"] < 15.0
+            picked += info["berries_picked"]
+            targets += info["targets"]
+            in_punnet += info["in_punnet"]
+        assert picked >= targets - 1
+        assert in_punnet == picked
     finally:
         env.close()
 

@@ -174,7 +174,7 @@ class HarvestEnv(BerryPickEnv):
         st = self.world.state
         targets = np.array(self.targets, dtype=int)
         unripe = np.array([not b.spec.ripe for b in self.world.berries])
-        wrong = np.flatnonzero(unripe & (st.cut | st.in_container | st.in_punnet))
+        wrong = np.flatnonzero(unripe & (st.cut | st.torn | st.in_container | st.in_punnet))
         stems = st.stem_length_left[targets][st.cut[targets]]
         picked = int(st.cut[targets].sum())
         in_punnet = int(st.in_punnet[targets].sum())

@@ -133,11 +133,19 @@ class MaterialSpec:
     friction: float = 0.6
     """[-] Coulomb friction of berry skin on PLA and on leaves.  Ours."""
 
+    stem_tear_stretch: float = mm(15.0)
+    """[m] a peduncle whose top is pulled this far from the truss tears: the berry falls off
+    its plant, damaged.  The peduncle is a rigid rod on a ball joint, so any stretch is a
+    berry wedged in the gripper and dragged along harder than the joint can hold (a light
+    berry between two closing fingers, say: Bullet's solver then lets the joint give).
+    Ours: three times the 5 mm the joint gives in gentle contact (measured by
+    ``tests/test_physics_fuzz.py``), well under the 50 mm shortest peduncle."""
+
     def __post_init__(self) -> None:
         _check_positive(
             self,
             ("berry_density", "stem_density", "min_link_inertia", "leaf_mass", "leaf_thickness",
-             "leaf_holding_force", "stem_damping", "friction"),
+             "leaf_holding_force", "stem_damping", "friction", "stem_tear_stretch"),
         )
 
 

@@ -107,6 +107,8 @@ class EpisodeState:
     n: int
     damaged: np.ndarray = field(init=False)
     cut: np.ndarray = field(init=False)
+    torn: np.ndarray = field(init=False)
+    """off the plant without a cut: the peduncle tore (``MaterialSpec.stem_tear_stretch``)."""
     in_container: np.ndarray = field(init=False)
     on_ground: np.ndarray = field(init=False)
     landed: np.ndarray = field(init=False)
@@ -120,6 +122,7 @@ class EpisodeState:
     def __post_init__(self) -> None:
         self.damaged = np.zeros(self.n, dtype=bool)
         self.cut = np.zeros(self.n, dtype=bool)
+        self.torn = np.zeros(self.n, dtype=bool)
         self.in_container = np.zeros(self.n, dtype=bool)
         self.on_ground = np.zeros(self.n, dtype=bool)
         self.landed = np.zeros(self.n, dtype=bool)
@@ -231,6 +234,8 @@ class BerryWorld:
         self._com_offsets = np.array([b.com_offset for b in self.berries])
         self._fruit_axes = np.array([b.fruit_axis for b in self.berries])
         self._shoulder_depths = np.array([b.spec.shape.shoulder_depth for b in self.berries])
+        self._stem_tops_local = np.array([b.stem_top for b in self.berries])
+        self._anchors = np.array([b.spec.anchor for b in self.berries])
         self._fruit_cache = None
         self.leaf_uids = {uid for uid, _ in self.leaves}
         self.state = EpisodeState(len(self.berries))
@@ -272,9 +277,10 @@ class BerryWorld:
         c.setGravity(0.0, 0.0, -GRAVITY)
         if self.visual:
             c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 0)
-        # the ground as a thin box, not a plane: a plane's infinite bounding box would pair it
-        # with every body in the broadphase (measured: 40 % of the step time)
-        ground_half = [1.0, 1.0, 0.01]
+        # the ground as a box, not a plane: a plane's infinite bounding box would pair it with
+        # every body in the broadphase (measured: 40 % of the step time); 0.2 m thick, so that a
+        # 14 mm berry falling from the gutter (4.3 m/s, 36 mm per physics step) cannot pass through
+        ground_half = [1.0, 1.0, 0.1]
         ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=[0.45, 0.36, 0.25, 1]) if self.visual else -1
         self.ground = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=ground_half), ground_vis,
                                         [0, 0, -ground_half[2]])
@@ -415,6 +421,7 @@ class BerryWorld:
             axis = _rotate_many(q, self._fruit_axes)
             shoulder = calyx + axis * self._shoulder_depths[:, None]
             self._fruit_cache = (calyx, axis, shoulder)
+            self._stem_tops_now = com + _rotate_many(q, self._stem_tops_local)
         return self._fruit_cache
 
     def fruit_pose(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -455,6 +462,7 @@ class BerryWorld:
             self._fruit_cache = None
             self._joints = gr.joint_positions()
             self._check_press()
+            self._check_stems()
         self._check_released()
 
     def _enable_sleeping(self) -> None:
@@ -483,18 +491,35 @@ class BerryWorld:
             self.state.damaged[i] = True
             self.state.damage_cause[i] = f"pressed with {force[i]:.2f} N"
 
+    def _check_stems(self) -> None:
+        """Tearing: a hanging berry whose peduncle top is pulled more than
+        ``MaterialSpec.stem_tear_stretch`` from its truss point falls off its plant, damaged."""
+        self.fruit_states()
+        stretch = np.linalg.norm(self._stem_tops_now - self._anchors, axis=1)
+        over = stretch > self.materials.stem_tear_stretch
+        if not over.any():
+            return
+        for i in np.flatnonzero(over):
+            if self.berries[i].attached:
+                self.release_berry(i, math.nan, torn=True)
+                st = self.state
+                if not st.damaged[i]:
+                    st.damaged[i] = True
+                    st.damage_cause[i] = f"peduncle torn (pulled {stretch[i] * 1e3:.0f} mm from the truss)"
+
     def _check_released(self) -> None:
         """Falls: a released berry landing on the ground or in the punnet from too high is
         bruised; one inside the container is counted, and beyond the container's capacity
         the latest ones are crushed (ours: the container holds 7-12 berries, paper Sec. II)."""
         st = self.state
-        if not st.cut.any():
+        off = st.cut | st.torn
+        if not off.any():
             return
         pos = self.mount_position()
         g = self.geometry
         calyx_all, axis_all, _ = self.fruit_states()
         hard = [self.ground] + ([self.punnet] if self.punnet is not None else [])
-        for i in np.flatnonzero(st.cut):
+        for i in np.flatnonzero(off):
             centre = calyx_all[i] + axis_all[i] * self.berries[i].spec.shape.length / 2.0
             rel = centre - pos
             was_in = st.in_container[i]
@@ -584,12 +609,12 @@ class BerryWorld:
 
     def _stem_top(self, i: int) -> np.ndarray:
         """[m] world position of berry i's peduncle top (at the truss while it hangs)."""
-        b = self.berries[i]
-        com, orn = self.client.getBasePositionAndOrientation(b.uid)
-        return np.asarray(com) + _quat_rotate(orn, b.stem_top)
+        self.fruit_states()
+        return self._stem_tops_now[i]
 
-    def release_berry(self, i: int, stem_left: float) -> None:
-        """Free berry i from its plant as a cut at ``stem_left`` [m] above its calyx would."""
+    def release_berry(self, i: int, stem_left: float, torn: bool = False) -> None:
+        """Free berry i from its plant as a cut at ``stem_left`` [m] above its calyx would
+        (or, ``torn``, as its peduncle tearing would: not counted as cut)."""
         c, b = self.client, self.berries[i]
         if not b.attached:
             raise ValueError(f"berry {i} is already off its plant")
@@ -597,7 +622,10 @@ class BerryWorld:
         c.changeDynamics(b.uid, -1, activationState=c.ACTIVATION_STATE_WAKE_UP)  # a resting berry may sleep
         b.attached = False
         st = self.state
-        st.cut[i] = True
+        if torn:
+            st.torn[i] = True
+        else:
+            st.cut[i] = True
         st.container_order.append(i)
         st.stem_length_left[i] = stem_left
         calyx, axis = self.fruit_pose(i)

@@ -70,7 +70,7 @@ def outcome(world) -> dict:
     """The episode's outcome so far, from the world's bookkeeping."""
     st = world.state
     others = np.arange(len(world.berries)) != 0
-    wrong = np.flatnonzero(others & (st.cut | st.in_container))
+    wrong = np.flatnonzero(others & (st.cut | st.torn | st.in_container))
     target_cut = bool(st.cut[0])
     success = bool(target_cut and st.in_container[0] and not st.damaged.any() and wrong.size == 0)
     stem = float(st.stem_length_left[0]) * 1000.0 if target_cut else None  # None, not NaN: NaN != NaN
