@@ -22,8 +22,9 @@ Each scenario runs once (cached) and is reported by these tests:
   ``MAX_FALLING_SPEED``, no gripper part deeper in a hanging fruit than ``MAX_PENETRATION``, in
   a cut one than ``MAX_DROP_PENETRATION``, in a torn one than ``MAX_TORN_PENETRATION``;
 * peduncles (``test_peduncles_hold_or_tear_and_a_torn_berry_is_damaged``): no hanging berry's
-  peduncle top farther from its truss point than ``MaterialSpec.stem_tear_stretch`` at the end
-  of a period (the world tears it beyond), and every torn berry counted as damaged.
+  calyx farther from its truss point than its peduncle's length plus
+  ``MaterialSpec.stem_tear_stretch`` at the end of a period (the world tears it beyond), and
+  every torn berry counted as damaged.
 
 Run as a script (``python tests/test_physics_fuzz.py``) to print the worst values of every
 scenario next to the bounds, and the violations.
@@ -115,7 +116,7 @@ falls onto the gripper below it at up to sqrt(2 g 0.36 m) = 2.66 m/s, met by the
 before the contact is found, plus the margins."""
 
 TEAR_STRETCH = MaterialSpec().stem_tear_stretch
-"""[m] the world tears a peduncle pulled farther than this from its truss (15 mm)."""
+"""[m] the world tears a peduncle stretched by more than this (25 mm)."""
 
 PICK_STEPS = 300
 """[-] env steps of a Pick episode (its time limit)."""
@@ -225,15 +226,14 @@ class Probe:
         bad = np.flatnonzero(attached == (w.state.cut | w.state.torn))
         assert bad.size == 0, (f"{self.context()} berries {bad.tolist()}: BerryBody.attached and "
                                "state.cut | state.torn disagree")
-        for i in np.flatnonzero(attached):  # the peduncle's top against its truss point
+        for i in np.flatnonzero(attached):  # the calyx's distance from the truss point against the peduncle
             b = w.berries[i]
-            com, q = c.getBasePositionAndOrientation(b.uid)
-            top = np.asarray(com) + np.reshape(c.getMatrixFromQuaternion(q), (3, 3)) @ b.stem_top
-            stretch = float(np.linalg.norm(top - np.asarray(b.spec.anchor)))
+            calyx, _ = w.fruit_pose(i)
+            stretch = float(np.linalg.norm(calyx - np.asarray(b.spec.anchor))) - b.spec.stem_length
             self._record("stem_stretch", stretch, f"berry {i}")
             assert stretch <= TEAR_STRETCH, (
-                f"{self.context()} berry {i} still hangs with its peduncle pulled {stretch * 1e3:.1f} mm from its "
-                f"truss (it tears beyond {TEAR_STRETCH * 1e3:.0f} mm)")
+                f"{self.context()} berry {i} still hangs with its calyx {stretch * 1e3:.1f} mm farther from its "
+                f"truss than its peduncle is long (it tears beyond {TEAR_STRETCH * 1e3:.0f} mm)")
         speeds = w.fruit_speeds()
         assert np.all(np.isfinite(speeds)), f"{self.context()} berry speeds not finite: {speeds}"
         for label, mask, bound, key in (("hanging", attached, MAX_HANGING_SPEED, "hanging_speed"),

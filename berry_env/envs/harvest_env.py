@@ -72,7 +72,7 @@ class HarvestEnv(BerryPickEnv):
         gym.Env.reset(self, seed=seed)
         scene = sample_scene(episode_cfg, self.np_random)
         w = self.world
-        first = w.reset(scene, self.np_random, punnet=True, capacity=scene_capacity(self.scene_config))
+        first = w.reset(scene, self.np_random, punnet=True, capacity=scene_capacity(episode_cfg))
         ripe = [i for i, b in enumerate(w.berries) if b.spec.ripe]
         rest = sorted((i for i in ripe if i != 0), key=lambda i: w.berries[i].spec.anchor[0])
         self.targets = [0] + rest

@@ -289,7 +289,7 @@ class BerryPickEnv(gym.Env, EzPickle):
         episode_cfg = cfgmod.merged(self.scene_config, options, cfgmod.SCENE_SCHEMA, "reset(options=...)")
         super().reset(seed=seed)
         scene = sample_scene(episode_cfg, self.np_random)
-        self.detection = self.world.reset(scene, self.np_random, capacity=scene_capacity(self.scene_config))
+        self.detection = self.world.reset(scene, self.np_random, capacity=scene_capacity(episode_cfg))
         self._cut_done = False
         self._episode_over = False
         self._last_damaged = 0

@@ -289,6 +289,7 @@ def place_berry(client, uid: int, spec: BerrySpec, materials: MaterialSpec, buil
     c.changeDynamics(uid, -1, activationState=c.ACTIVATION_STATE_DISABLE_SLEEPING)
     constraint = c.createConstraint(uid, -1, -1, -1, c.JOINT_POINT2POINT, [0, 0, 0], stem_top.tolist(),
                                     list(spec.anchor))
+    c.changeConstraint(constraint, maxForce=materials.stem_holding_force)
     return BerryBody(uid=uid, spec=spec, constraint=constraint, mass=mass,
                      com_offset=np.array([0.0, 0.0, -com_depth]), fruit_axis=np.array([0.0, 0.0, -1.0]),
                      stem_top=stem_top)

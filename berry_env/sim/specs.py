@@ -133,19 +133,27 @@ class MaterialSpec:
     friction: float = 0.6
     """[-] Coulomb friction of berry skin on PLA and on leaves.  Ours."""
 
-    stem_tear_stretch: float = mm(15.0)
-    """[m] a peduncle whose top is pulled this far from the truss tears: the berry falls off
-    its plant, damaged.  The peduncle is a rigid rod on a ball joint, so any stretch is a
-    berry wedged in the gripper and dragged along harder than the joint can hold (a light
-    berry between two closing fingers, say: Bullet's solver then lets the joint give).
-    Ours: three times the 5 mm the joint gives in gentle contact (measured by
-    ``tests/test_physics_fuzz.py``), well under the 50 mm shortest peduncle."""
+    stem_holding_force: float = 2.0
+    """[N] the most the peduncle's ball joint pulls or pushes a berry with (the point-to-point
+    constraint's force limit): beyond it the joint gives, as a real peduncle bends when a berry
+    is pushed up and stretches before it tears when it is pulled.  Ours: eight times the weight
+    of the largest berry (45 mm, 25 g), so a berry hangs and swings as on a rigid stem, while a
+    berry wedged against the gripper gives way instead of being pushed into it."""
+
+    stem_tear_stretch: float = mm(25.0)
+    """[m] a hanging berry whose calyx is pulled this much farther from its truss point than its
+    peduncle is long tears off: it falls, damaged.  The peduncle is a rigid rod on a ball joint,
+    so a berry dragged along by the gripper harder than the joint holds (a light berry wedged
+    between two fingers, say) stretches it: Bullet's solver lets the joint give.  A berry pushed
+    *towards* its truss is not torn: a real peduncle bends under compression.  Ours: above the
+    18 mm such stretches reach in 20 of the paper controller's PickDense episodes (measured),
+    half the 50 mm shortest peduncle."""
 
     def __post_init__(self) -> None:
         _check_positive(
             self,
             ("berry_density", "stem_density", "min_link_inertia", "leaf_mass", "leaf_thickness",
-             "leaf_holding_force", "stem_damping", "friction", "stem_tear_stretch"),
+             "leaf_holding_force", "stem_damping", "friction", "stem_holding_force", "stem_tear_stretch"),
         )
 
 

@@ -236,6 +236,7 @@ class BerryWorld:
         self._shoulder_depths = np.array([b.spec.shape.shoulder_depth for b in self.berries])
         self._stem_tops_local = np.array([b.stem_top for b in self.berries])
         self._anchors = np.array([b.spec.anchor for b in self.berries])
+        self._stem_lengths = np.array([b.spec.stem_length for b in self.berries])
         self._fruit_cache = None
         self.leaf_uids = {uid for uid, _ in self.leaves}
         self.state = EpisodeState(len(self.berries))
@@ -492,10 +493,10 @@ class BerryWorld:
             self.state.damage_cause[i] = f"pressed with {force[i]:.2f} N"
 
     def _check_stems(self) -> None:
-        """Tearing: a hanging berry whose peduncle top is pulled more than
-        ``MaterialSpec.stem_tear_stretch`` from its truss point falls off its plant, damaged."""
-        self.fruit_states()
-        stretch = np.linalg.norm(self._stem_tops_now - self._anchors, axis=1)
+        """Tearing: a hanging berry whose calyx is pulled more than ``MaterialSpec.stem_tear_stretch``
+        farther from its truss point than its peduncle is long falls off its plant, damaged."""
+        calyx = self.fruit_states()[0]
+        stretch = np.linalg.norm(calyx - self._anchors, axis=1) - self._stem_lengths
         over = stretch > self.materials.stem_tear_stretch
         if not over.any():
             return
