@@ -144,6 +144,35 @@ def test_reset_after_steps_replays_exactly(make_env):
     np.testing.assert_array_equal(first, _trajectory(env, 2, actions))
 
 
+def _episode_digest(env, seed):
+    """Run one episode of seeded actions that move up into the cluster with the fingers open and end
+    with a cut (Pick), or uniform actions (Harvest); every observation and reward, as bytes."""
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [obs.tobytes()]
+    n = env.action_space.shape[0]
+    for t in range(120):
+        a = rng.uniform(-1, 1, n).astype(np.float32)
+        if n == 5:
+            a[2], a[3], a[4] = 0.6, 0.8 if t > 10 else -1.0, 1.0 if t == 119 else -1.0
+        obs, r, term, trunc, _ = env.step(a)
+        out.append(obs.tobytes() + np.float64(r).tobytes())
+        if term or trunc:
+            break
+    return b"".join(out)
+
+
+@pytest.mark.parametrize("env_id", berry_env.ENV_IDS)
+def test_an_episode_does_not_depend_on_the_episodes_before_it(env_id, make_env):
+    """The world reuses its bodies from episode to episode; an episode must be bit-identical whether
+    it runs in a fresh env or after others (with contacts, cuts and torn peduncles) in the same one."""
+    fresh = _episode_digest(make_env(env_id), 7)
+    used = make_env(env_id)
+    for seed in (1, 2, 3):
+        _episode_digest(used, seed)
+    assert _episode_digest(used, 7) == fresh
+
+
 def test_close_is_idempotent_and_frees_the_client():
     env = gym.make("berry_env/PickIsolated-v0")
     env.reset(seed=0)

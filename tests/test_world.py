@@ -178,3 +178,48 @@ def test_episode_starts_below_the_detected_target(env_id, make_env):
     assert math.hypot(rel[0], rel[1]) < mm(1e-6) + np.linalg.norm(w.scene.target_offset)
     assert rel[2] < -mm(60)
     assert obs[4:7] == pytest.approx(rel / 0.35, abs=1e-6)
+
+
+def test_a_berry_dragged_beyond_its_peduncle_tears_off_damaged(make_env):
+    env = make_env("berry_env/PickIsolated-v0", berry_tilt_deg=[0, 0])
+    env.reset(seed=0)
+    world = env.unwrapped.world
+    c, b = world.client, world.berries[0]
+    limit = world.materials.stem_tear_stretch
+    # a pull the peduncle's joint cannot hold: straight down, 5 N for 0.3 s (the joint holds 2 N)
+    for _ in range(6):
+        c.applyExternalForce(b.uid, -1, [0.0, 0.0, -5.0 - b.mass * 9.81], c.getBasePositionAndOrientation(b.uid)[0],
+                             c.WORLD_FRAME)
+        world.step(1)
+        if world.state.torn[0]:
+            break
+    assert world.state.torn[0] and not b.attached and not world.state.cut[0]
+    assert world.state.damaged[0] and "peduncle torn" in world.state.damage_cause[0]
+    calyx, _ = world.fruit_pose(0)
+    assert np.linalg.norm(calyx - np.array(b.spec.anchor)) - b.spec.stem_length > limit
+
+
+def test_the_peduncle_holds_under_its_force_limit_and_gives_above_it_without_tearing(make_env):
+    env = make_env("berry_env/PickIsolated-v0", berry_tilt_deg=[0, 0])
+    world = env.unwrapped.world
+
+    def push_up(force, periods):
+        """Push the berry up with ``force`` [N] for ``periods``, then let it settle; returns the
+        lowest and the last (calyx distance from the truss - peduncle length) [m]."""
+        env.reset(seed=0)
+        c, b = world.client, world.berries[0]
+        gaps = []
+        for k in range(periods + 20):
+            if k < periods:
+                c.applyExternalForce(b.uid, -1, [0.0, 0.0, force], c.getBasePositionAndOrientation(b.uid)[0],
+                                     c.WORLD_FRAME)
+            world.step(1)
+            calyx, _ = world.fruit_pose(0)
+            gaps.append(np.linalg.norm(calyx - np.array(b.spec.anchor)) - b.spec.stem_length)
+        return min(gaps), gaps[-1]
+
+    lowest, _ = push_up(1.0, 6)  # under the joint's 2 N: the peduncle stays rigid
+    assert abs(lowest) < mm(1)
+    lowest, last = push_up(2.5, 1)  # over it: the berry is lifted towards its truss, as a bending stem lets it
+    assert lowest < -mm(10) and abs(last) < mm(2)
+    assert world.berries[0].attached and not world.state.torn[0] and not world.state.damaged[0]
