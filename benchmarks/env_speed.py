@@ -72,6 +72,44 @@ def measure(env_id: str, steps: int, resets: int, seed: int = 0, berry: bool = T
     return row
 
 
+def profile_step(env_id: str, steps: int, seed: int = 0) -> dict:
+    """[us per env step] where a motion step's time goes (random motion, no cut): Bullet's
+    ``stepSimulation``, the ray casts (IR beams), the other PyBullet queries, and the Python rest.
+    CPU time of this process, measured by wrapping the env's Bullet client."""
+    env = gym.make(env_id)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    client = env.unwrapped.world.client
+    spent = {"stepSimulation": 0.0, "rayTestBatch": 0.0, "other PyBullet calls": 0.0}
+    for name in [n for n in dir(client) if not n.startswith("_")]:
+        f = getattr(client, name)
+        if not callable(f) or name in ("disconnect",):
+            continue
+        key = name if name in spent else "other PyBullet calls"
+
+        def timed(*a, _f=f, _key=key, **k):
+            t = time.process_time()
+            try:
+                return _f(*a, **k)
+            finally:
+                spent[_key] += time.process_time() - t
+
+        setattr(client, name, timed)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    t0 = time.process_time()
+    for a in actions:
+        a[4] = -1.0
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    total = time.process_time() - t0
+    env.close()
+    row = {k: v / steps * 1e6 for k, v in spent.items()}
+    row["Python (env, sensor model, reward)"] = (total - sum(spent.values())) / steps * 1e6
+    row["total"] = total / steps * 1e6
+    return row
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=3000)
@@ -99,12 +137,18 @@ def main() -> None:
         fast = f"{r['fastest_hanging_berry_m_s']:.3f}" if "fastest_hanging_berry_m_s" in r else "-"
         print(f"| {r['env_id']} | {r['actions']} | {r['steps_per_s']:.0f} | {rel} | {r['episodes']} "
               f"| {r['reset_ms']:.1f} | {fast} |")
+    prof = profile_step("berry_env/PickDense-v0", min(args.steps, 2000))
+    print("\nberry_env/PickDense-v0, one motion step (random, no cut), CPU time:\n")
+    print("| part | us per step | share |")
+    print("|---|---:|---:|")
+    for k, v in prof.items():
+        print(f"| {k} | {v:.0f} | {v / prof['total'] * 100:.0f} % |")
     unstable = [r["env_id"] for r in rows if r.get("fastest_hanging_berry_m_s", 0.0) > MAX_HANGING_SPEED]
     print(f"\nberry stability (every hanging berry under {MAX_HANGING_SPEED} m/s): "
           f"{'FAILED for ' + ', '.join(unstable) if unstable else 'ok'}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(rows, fh, indent=2)
+            json.dump({"rows": rows, "profile_us_per_step": prof}, fh, indent=2)
 
 
 if __name__ == "__main__":

@@ -9,9 +9,11 @@ import os
 import re
 import subprocess
 import sys
+import uuid
 from pathlib import Path
 
 import optuna
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,11 +35,20 @@ def _worker_cmd(storage, study_name, seed, log_folder):
             "--log-folder", str(log_folder)]
 
 
-def test_two_rl_zoo3_workers_share_one_optuna_study(tmp_path):
+SERVER_STORAGE = os.environ.get("BERRY_OPTUNA_STORAGE")
+"""An Optuna storage URL of a database server (e.g. ``postgresql://user@host/db``) to run the same
+test against; without it the test runs on a local SQLite file only."""
+
+
+@pytest.mark.parametrize("backend", ["sqlite", pytest.param("server", marks=pytest.mark.skipif(
+    not SERVER_STORAGE, reason="set BERRY_OPTUNA_STORAGE to a database URL to test a server too"))])
+def test_two_rl_zoo3_workers_share_one_optuna_study(tmp_path, backend):
     # rl-zoo3 ends --optimize by writing a report with study.trials_dataframe(), which needs pandas
     assert importlib.util.find_spec("pandas"), "rl-zoo3 --optimize needs pandas (install it with the zoo extra)"
-    storage = f"sqlite:///{tmp_path / 'study.db'}"
-    study_name = "berry-ppo-shared"
+    if backend == "sqlite":
+        storage, study_name = f"sqlite:///{tmp_path / 'study.db'}", "berry-ppo-shared"
+    else:  # a server keeps its studies: a fresh name every run
+        storage, study_name = SERVER_STORAGE, f"berry-ppo-shared-{uuid.uuid4().hex[:8]}"
     # Create the study once before the workers start; they then load it.  Two processes that open a
     # fresh SQLite file at the same time race to create its tables ("table ... already exists").
     # rl-zoo3 maximises the mean evaluation reward.
