@@ -16,7 +16,7 @@ hyperparams:
   n_epochs: 10
   n_steps: 1024
 n_envs: 2
-out_dir: runs/ppo_dense_residual
+out_dir: runs/dense_v4
 policy: MlpPolicy
 policy_kwargs:
   log_std_init: -1.5
@@ -26,5 +26,5 @@ policy_kwargs:
 residual: true
 residual_scale: 0.3
 seed: 1000
-total_timesteps: 600000
+total_timesteps: 300000
 vec_env: subproc
