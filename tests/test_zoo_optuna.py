@@ -1,7 +1,13 @@
 """Distributed hyperparameter search: two rl-zoo3 ``--optimize`` workers share one Optuna study.
 
 The same command line runs on several machines against one PostgreSQL database
-(``--storage postgresql://...``); here two worker processes share a local SQLite file.
+(``--storage postgresql://...``); here two worker processes share a local Optuna journal file
+(rl-zoo3 opens a ``--storage`` path ending in ``.log`` as Optuna's ``JournalStorage``), and, with
+``BERRY_OPTUNA_STORAGE`` set, a database server.
+
+Not SQLite: the test queues its trials (``enqueue_trial``), and two processes taking queued trials
+from one SQLite file can take the same one (SQLite has no row locks; seen once in CI: "Cannot tell
+a COMPLETE trial"); the journal file appends under a file lock, and a server locks the row.
 """
 
 import importlib.util
@@ -37,22 +43,29 @@ def _worker_cmd(storage, study_name, seed, log_folder):
 
 SERVER_STORAGE = os.environ.get("BERRY_OPTUNA_STORAGE")
 """An Optuna storage URL of a database server (e.g. ``postgresql://user@host/db``) to run the same
-test against; without it the test runs on a local SQLite file only."""
+test against; without it the test runs on a local journal file only."""
 
 
-@pytest.mark.parametrize("backend", ["sqlite", pytest.param("server", marks=pytest.mark.skipif(
+def _storage(url_or_path: str):
+    """The Optuna storage rl-zoo3 makes of ``--storage url_or_path``."""
+    if url_or_path.endswith(".log"):
+        return optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(url_or_path))
+    return url_or_path
+
+
+@pytest.mark.parametrize("backend", ["journal", pytest.param("server", marks=pytest.mark.skipif(
     not SERVER_STORAGE, reason="set BERRY_OPTUNA_STORAGE to a database URL to test a server too"))])
 def test_two_rl_zoo3_workers_share_one_optuna_study(tmp_path, backend):
     # rl-zoo3 ends --optimize by writing a report with study.trials_dataframe(), which needs pandas
     assert importlib.util.find_spec("pandas"), "rl-zoo3 --optimize needs pandas (install it with the zoo extra)"
-    if backend == "sqlite":
-        storage, study_name = f"sqlite:///{tmp_path / 'study.db'}", "berry-ppo-shared"
+    if backend == "journal":
+        storage, study_name = str(tmp_path / "study.log"), "berry-ppo-shared"
     else:  # a server keeps its studies: a fresh name every run
         storage, study_name = SERVER_STORAGE, f"berry-ppo-shared-{uuid.uuid4().hex[:8]}"
-    # Create the study once before the workers start; they then load it.  Two processes that open a
-    # fresh SQLite file at the same time race to create its tables ("table ... already exists").
-    # rl-zoo3 maximises the mean evaluation reward.
-    study = optuna.create_study(storage=storage, study_name=study_name, direction="maximize")
+    # Create the study once before the workers start; they then load it (two processes that open a
+    # fresh database at the same time race to create its tables).  rl-zoo3 maximises the mean
+    # evaluation reward.
+    study = optuna.create_study(storage=_storage(storage), study_name=study_name, direction="maximize")
     for _ in range(N_WORKERS * TRIALS_PER_WORKER):
         study.enqueue_trial(CHEAP)
 
@@ -76,7 +89,7 @@ def test_two_rl_zoo3_workers_share_one_optuna_study(tmp_path, backend):
     for code, text in zip(codes, texts):
         assert code == 0, text[-4000:]
 
-    study = optuna.load_study(study_name=study_name, storage=storage)
+    study = optuna.load_study(study_name=study_name, storage=_storage(storage))
     trials = study.trials
     assert len(trials) == N_WORKERS * TRIALS_PER_WORKER
     finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
