@@ -595,8 +595,8 @@ def test_stays_finite_in_the_world_and_the_counts_add_up(scenario):
 
 TWO_BERRIES_IN_THE_FINGERS = pytest.mark.xfail(strict=True, reason=(
     "known limitation: in seed 3 a neighbour is swallowed with the target, and when the fingers close for the "
-    "cut the neighbour is squeezed between three fingers and the target; a finger then stays 11-12 mm inside it "
-    "for 3 periods (0.12 N of contact force: Bullet lets the spring-closed finger sink in rather than stop), "
+    "cut the neighbour is squeezed between three fingers and the target; a finger then stays 10.8-12.4 mm inside "
+    "it for 4 periods (0.12 N of contact force: Bullet lets the spring-closed finger sink in rather than stop), "
     "against the 10.5 mm bound"))
 
 
