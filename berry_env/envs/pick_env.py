@@ -242,12 +242,6 @@ class BerryPickEnv(gym.Env, EzPickle):
             alignment_weight, swallow_weight, neighbour_weight, damage_weight, time_weight, success_weight,
             failure_weight,
         )
-        for name, value in dataclasses.asdict(self.weights).items():
-            if value < 0:
-                raise ValueError(
-                    f"reward weight {name} = {value!r} must be >= 0 (each term's sign is part of its "
-                    "definition, see berry_env.tasks.pick)"
-                )
         self.render_mode = render_mode
         self.obs_mode = obs_mode
         self.sparse = reward_type == "sparse"

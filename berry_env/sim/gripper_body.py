@@ -124,8 +124,10 @@ class GripperBody:
         for j in range(self._num_links):
             q = float(position[j]) - MOUNT_ROOT[j] if j in MOUNT_JOINTS else 0.0
             c.resetJointState(self.uid, j, q, 0.0)
-            # the default velocity motors off; ours are sent by apply()
-            c.setJointMotorControl2(self.uid, j, c.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0)
+        # the default velocity motors off; ours are sent by apply()
+        joints = range(self._num_links)
+        c.setJointMotorControlArray(self.uid, joints, c.VELOCITY_CONTROL, targetVelocities=[0.0] * len(joints),
+                                    forces=[0.0] * len(joints))
 
     # ------------------------------------------------------------------ build
     def _petal_vertices(self) -> list[list[float]]:

@@ -20,12 +20,13 @@ a finger and springs back.
 **Pooled bodies.**  Every berry's shape is the same shape scaled by its
 shoulder diameter (Table I gives only ratios), and every leaf is the same
 plate scaled in length and width.  So a world builds its berry and leaf
-bodies once, from one hull and one box, and an episode only scales, weighs,
-places and hangs them (``place_berry``, ``place_leaf``); the bodies it does
-not use are parked far away (``park``).  Creating and
-removing PyBullet bodies every episode costs 0.1-0.4 ms a body and leaks
-memory in PyBullet 3.2.7 (about 1.7 kB a body, and 6-17 kB a convex hull even
-across ``resetSimulation``; measured, see ``benchmarks/soak.py``).
+bodies once, each with its own copy of the one berry hull or the one plate
+hull, and an episode only scales, weighs, places and hangs them
+(``place_berry``, ``place_leaf``); the bodies it does not use are parked far
+away (``park``).  Creating and removing PyBullet bodies every episode costs
+0.1-0.4 ms a body and leaks memory in PyBullet 3.2.7 (about 1.7 kB a body, and
+6-17 kB a convex hull even across ``resetSimulation``; measured, see
+``benchmarks/README.md``).
 """
 
 from __future__ import annotations
@@ -118,18 +119,6 @@ def _quat_rotate(q, v) -> np.ndarray:
         vx + w * tx + (y * tz - z * ty),
         vy + w * ty + (z * tx - x * tz),
         vz + w * tz + (x * ty - y * tx),
-    ])
-
-
-def _quat_multiply(a, b) -> np.ndarray:
-    """The quaternion product a b (x, y, z, w): rotate by b, then by a."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
     ])
 
 

@@ -105,10 +105,6 @@ class MaterialSpec:
     """[kg/m^3] strawberry flesh.  Published values are 0.9-1.0 g/cm^3 (ripe fruit
     floats just below water's density); ours is the middle."""
 
-    stem_density: float = 600.0
-    """[kg/m^3] peduncle tissue (fibrous, air-filled).  Ours; the stem's mass is
-    under 0.3 g either way."""
-
     min_link_inertia: float = 1e-7
     """[kg m^2] floor on every principal inertia of small links.  Ours: a 1 g link
     needs it to stay stable at 240 Hz (measured, see issue 3)."""
@@ -152,7 +148,7 @@ class MaterialSpec:
     def __post_init__(self) -> None:
         _check_positive(
             self,
-            ("berry_density", "stem_density", "min_link_inertia", "leaf_mass", "leaf_thickness",
+            ("berry_density", "min_link_inertia", "leaf_mass", "leaf_thickness",
              "leaf_holding_force", "stem_damping", "friction", "stem_holding_force", "stem_tear_stretch"),
         )
 

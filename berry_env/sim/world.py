@@ -31,9 +31,9 @@ from pybullet_utils.bullet_client import BulletClient
 from berry_env.berry.shape import BerryShape
 from berry_env.gripper.geometry import GripperGeometry
 from berry_env.perception.ir_sensor import REFLECTANCE, AmbientLight, IRCalibration, IRSensorSpec, read_counts
-from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, MOUNT_ROOT, TRAPDOOR_LINK, GripperBody
+from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, TRAPDOOR_LINK, GripperBody
 from berry_env.sim.plant import (
-    REFERENCE_DIAMETER, BerryBody, _quat_rotate, create_berry_body, create_leaf_body, park, place_berry, place_leaf,
+    REFERENCE_DIAMETER, BerryBody, create_berry_body, create_leaf_body, park, place_berry, place_leaf,
 )
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
@@ -234,7 +234,6 @@ class BerryWorld:
         self._com_offsets = np.array([b.com_offset for b in self.berries])
         self._fruit_axes = np.array([b.fruit_axis for b in self.berries])
         self._shoulder_depths = np.array([b.spec.shape.shoulder_depth for b in self.berries])
-        self._stem_tops_local = np.array([b.stem_top for b in self.berries])
         self._anchors = np.array([b.spec.anchor for b in self.berries])
         self._stem_lengths = np.array([b.spec.stem_length for b in self.berries])
         self._fruit_cache = None
@@ -422,7 +421,6 @@ class BerryWorld:
             axis = _rotate_many(q, self._fruit_axes)
             shoulder = calyx + axis * self._shoulder_depths[:, None]
             self._fruit_cache = (calyx, axis, shoulder)
-            self._stem_tops_now = com + _rotate_many(q, self._stem_tops_local)
         return self._fruit_cache
 
     def fruit_pose(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -610,8 +608,9 @@ class BerryWorld:
 
     def _stem_top(self, i: int) -> np.ndarray:
         """[m] world position of berry i's peduncle top (at the truss while it hangs)."""
-        self.fruit_states()
-        return self._stem_tops_now[i]
+        b = self.berries[i]
+        com, q = self.client.getBasePositionAndOrientation(b.uid)
+        return np.asarray(com) + _rotate_many(np.array([q]), b.stem_top[None])[0]
 
     def release_berry(self, i: int, stem_left: float, torn: bool = False) -> None:
         """Free berry i from its plant as a cut at ``stem_left`` [m] above its calyx would

@@ -47,6 +47,12 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         require_finite_numbers(self.__dict__, "reward weight")
+        for name, value in self.__dict__.items():
+            if value < 0:
+                raise ValueError(
+                    f"reward weight {name} = {value!r} must be >= 0 (each term's sign is part of its "
+                    "definition, see berry_env.tasks.pick)"
+                )
 
 
 def inside_ring_all(world) -> np.ndarray:
