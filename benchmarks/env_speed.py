@@ -2,7 +2,7 @@
 PandaPickAndPlace-v3 measured in the same run as the reference, and the
 stability of the berries under random actions.
 
-    python benchmarks/env_speed.py [--steps 3000] [--resets 50] [--json out.json]
+    python benchmarks/env_speed.py [--steps 3000] [--resets 50] [--rounds 3] [--json out.json]
 
 Every env gets the same kind of load: uniformly random actions from a seeded
 action space, reset when an episode ends (resets counted in the step time, as
@@ -12,6 +12,11 @@ that step and ends the episode; so each berry env is measured twice, with
 uniform random actions and with random motion but no cut (the steps a policy
 spends searching and aligning, almost all of its steps).  Stability: the fastest hanging (not yet cut) berry
 seen at any step, which must stay under ``MAX_HANGING_SPEED``.
+
+The machine's speed drifts over a run (the same row measured 850-1300 steps/s within
+minutes on the 2-core machine), so every row is measured ``--rounds`` times, the rows
+taking turns, and the table gives each row's median over the rounds; "vs Panda" is the
+median of the per-round ratios to Panda, which cancels the drift between rounds.
 panda-gym is a benchmark-only dependency (``pip install panda-gym``); without it
 the reference row is skipped and says so.
 """
@@ -72,6 +77,19 @@ def measure(env_id: str, steps: int, resets: int, seed: int = 0, berry: bool = T
     return row
 
 
+def combine(runs: list[dict], panda_runs: list[dict]) -> dict:
+    """One row from its rounds: the median steps/s and reset time, the median ratio to Panda's
+    steps/s in the same round, the fastest hanging berry of all rounds."""
+    row = dict(runs[0])
+    row["steps_per_s"] = float(np.median([r["steps_per_s"] for r in runs]))
+    row["reset_ms"] = float(np.median([r["reset_ms"] for r in runs]))
+    row["vs_panda"] = float(np.median([r["steps_per_s"] / p["steps_per_s"] for r, p in zip(runs, panda_runs)]))
+    row["steps_per_s_rounds"] = [r["steps_per_s"] for r in runs]
+    if "fastest_hanging_berry_m_s" in row:
+        row["fastest_hanging_berry_m_s"] = max(r["fastest_hanging_berry_m_s"] for r in runs)
+    return row
+
+
 def profile_step(env_id: str, steps: int, seed: int = 0) -> dict:
     """[us per env step] where a motion step's time goes (random motion, no cut): Bullet's
     ``stepSimulation``, the ray casts (IR beams), the other PyBullet queries, and the Python rest.
@@ -114,29 +132,34 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--resets", type=int, default=50)
+    parser.add_argument("--rounds", type=int, default=3, help="times every row is measured, rows taking turns")
     parser.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = parser.parse_args()
-    rows = []
+    configs = []
     try:
         import panda_gym  # noqa: F401
 
-        rows.append(measure("PandaPickAndPlace-v3", args.steps, args.resets, berry=False))
-        rows[-1]["actions"] = "random"
+        configs.append(("PandaPickAndPlace-v3", True, False))
     except ImportError:
         print("panda-gym not installed: no reference row (pip install panda-gym)")
     for env_id in berry_env.ENV_IDS:
         for cut in (True, False):
-            rows.append(measure(env_id, args.steps, args.resets, cut=cut))
-    ref = rows[0]["steps_per_s"] if rows and rows[0]["env_id"].startswith("Panda") else None
+            configs.append((env_id, cut, True))
+    rounds = [[measure(env_id, args.steps, args.resets, cut=cut, berry=berry) for env_id, cut, berry in configs]
+              for _ in range(args.rounds)]
+    rows = [combine([r[k] for r in rounds], [r[0] for r in rounds]) for k in range(len(configs))]
+    if rows and rows[0]["env_id"].startswith("Panda"):
+        rows[0]["actions"] = "random"
+    has_ref = bool(rows) and rows[0]["env_id"].startswith("Panda")
     print(f"\n{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
-          f"{args.steps} random-action steps per env\n")
+          f"{args.steps} random-action steps per env and round, median of {args.rounds} rounds\n")
     print("| env | actions | steps/s | vs Panda | episodes | reset [ms] | fastest hanging berry [m/s] |")
     print("|---|---|---:|---:|---:|---:|---:|")
     for r in rows:
-        rel = f"{r['steps_per_s'] / ref:.2f}x" if ref else "-"
+        rel = f"{r['vs_panda']:.2f}x" if has_ref else "-"
         fast = f"{r['fastest_hanging_berry_m_s']:.3f}" if "fastest_hanging_berry_m_s" in r else "-"
         print(f"| {r['env_id']} | {r['actions']} | {r['steps_per_s']:.0f} | {rel} | {r['episodes']} "
-              f"| {r['reset_ms']:.1f} | {fast} |")
+              f"| {r['reset_ms']:.2f} | {fast} |")
     prof = profile_step("berry_env/PickDense-v0", min(args.steps, 2000))
     print("\nberry_env/PickDense-v0, one motion step (random, no cut), CPU time:\n")
     print("| part | us per step | share |")

@@ -36,6 +36,17 @@ there; the more of a step's time is spent in the physics (the workers) the close
 CPU`` this process, ``workers CPU`` its worker processes together, ``others CPU`` every
 other process on the machine (from /proc/stat): a speed-up missed while others use a
 core says the machine was shared, not that the vector env does not scale.
+
+Two measurements of the machine itself follow the table, for each env id:
+
+* **independent processes**: 1 and 2 processes, each stepping its own env in a plain
+  loop (no vector env, no pipes), started together; their steps/s added up.  This is
+  the most 2 workers can give on this machine (its cores, caches and memory), with
+  nothing spent on passing actions and observations;
+* **a step after idling**: the mean time of one env step in this process, stepped
+  back to back and with the process asleep for ``IDLE_S`` (0.4 ms, about what a
+  vector-env worker waits for its next action) before each step.  A worker waiting on
+  its pipe sleeps like that between its steps.
 """
 
 from __future__ import annotations
@@ -67,6 +78,8 @@ CONFIGS = (
     ("DummyVecEnv", 1),
 )
 PARALLEL_KINDS = ("AsyncVectorEnv", "SubprocVecEnv")
+IDLE_S = 0.0004
+"""[s] the sleep before each step in the step-after-idling measurement."""
 
 
 def qualified_id(env_id: str) -> str:
@@ -191,6 +204,71 @@ def measure(kind: str, env_id: str, workers: int, steps: int, warmup: int, repea
             "repeats": repeats, "make_s": make_s}
 
 
+def _plain_loop(env_id: str, steps: int, warmup: int, seed: int, start, results) -> None:
+    """One independent process: make the env, step it ``warmup`` times, wait for ``start``, then
+    time ``steps`` steps (resetting ended episodes); put (steps/s, CPU s per step) in ``results``."""
+    try:
+        env = gym.make(qualified_id(env_id))
+        env.reset(seed=seed)
+        actions = action_batches(env.action_space, warmup + steps, 1, is_berry(env_id), seed)[:, 0]
+        for i, a in enumerate(actions):
+            if i == warmup:
+                start.wait()
+                t0, c0 = time.perf_counter(), time.process_time()
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        results.put((steps / (time.perf_counter() - t0), (time.process_time() - c0) / steps))
+        env.close()
+    except BaseException as exc:  # the parent must not wait forever for a result
+        results.put(exc)
+        raise
+
+
+def independent_processes(env_id: str, processes: int, steps: int, warmup: int, repeats: int, seed: int = 0) -> dict:
+    """Best-of-``repeats`` steps/s of ``processes`` separate processes stepping their own env at once, added up."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("forkserver")
+    best = 0.0
+    for _ in range(repeats):
+        start, results = ctx.Event(), ctx.Queue()
+        procs = [ctx.Process(target=_plain_loop, args=(env_id, steps, warmup, seed + k, start, results))
+                 for k in range(processes)]
+        for p in procs:
+            p.start()
+        start.set()
+        got = [results.get(timeout=600) for _ in procs]
+        for p in procs:
+            p.join()
+        errors = [g for g in got if isinstance(g, BaseException)]
+        if errors:
+            raise RuntimeError(f"an independent process failed: {errors[0]!r}")
+        best = max(best, sum(rate for rate, _ in got))
+    return {"env_id": env_id, "processes": processes, "steps_per_s": best}
+
+
+def step_after_idle(env_id: str, steps: int, seed: int = 0) -> dict:
+    """Mean wall time [us] of one env step, stepped back to back and after ``IDLE_S`` of sleep each."""
+    env = gym.make(qualified_id(env_id))
+    actions = action_batches(env.action_space, steps, 1, is_berry(env_id), seed)[:, 0]
+    out = {"env_id": env_id}
+    for label, idle in (("back_to_back_us", 0.0), ("after_idle_us", IDLE_S), ("back_to_back_again_us", 0.0)):
+        env.reset(seed=seed)
+        spent = 0.0
+        for a in actions:
+            if idle:
+                time.sleep(idle)
+            t0 = time.perf_counter()
+            _, _, term, trunc, _ = env.step(a)
+            spent += time.perf_counter() - t0
+            if term or trunc:
+                env.reset()
+        out[label] = spent / steps * 1e6
+    env.close()
+    return out
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", nargs="+", default=list(DEFAULT_ENVS), help="env ids (default: %(default)s)")
@@ -218,6 +296,12 @@ def main() -> int:
         for kind, workers in CONFIGS:
             rows.append(measure(kind, env_id, workers, args.steps, args.warmup, args.repeats, args.seed))
             print(f"  {env_id} {kind} x{workers}: {rows[-1]['steps_per_s']:.0f} steps/s", file=sys.stderr, flush=True)
+    machine_rows, idle_rows = [], []
+    for env_id in env_ids:
+        for n in (1, 2):
+            machine_rows.append(independent_processes(env_id, n, args.steps, args.warmup, args.repeats, args.seed))
+        idle_rows.append(step_after_idle(env_id, args.steps, args.seed))
+        print(f"  {env_id}: machine measurements done", file=sys.stderr, flush=True)
     run_s = time.perf_counter() - t_run
 
     by_key = {(r["env_id"], r["vector_env"], r["workers"]): r for r in rows}
@@ -256,10 +340,28 @@ def main() -> int:
     if others and float(np.mean(others)) > 0.25:
         print(f"  warning: other processes used {np.mean(others):.2f} cores on average while the rows were timed; "
               "the speed-ups measure the shared machine, not the vector envs")
+    print("\nThe machine: 1 and 2 independent processes, each stepping its own env in a plain loop "
+          "(no vector env), their steps/s added up\n")
+    print("| env | processes | steps/s | speed-up vs 1 process |")
+    print("|---|---:|---:|---:|")
+    for r in machine_rows:
+        one = next(m for m in machine_rows if m["env_id"] == r["env_id"] and m["processes"] == 1)
+        r["speedup_vs_1"] = r["steps_per_s"] / one["steps_per_s"]
+        print(f"| {r['env_id']} | {r['processes']} | {r['steps_per_s']:.0f} | {r['speedup_vs_1']:.2f}x |")
+    print(f"\nOne env step in one process, back to back and after {IDLE_S * 1e3:.1f} ms asleep before each "
+          f"({args.steps} steps each)\n")
+    print("| env | back to back [us] | after sleeping [us] | back to back again [us] | after sleeping vs back to back |")
+    print("|---|---:|---:|---:|---:|")
+    for r in idle_rows:
+        base = (r["back_to_back_us"] + r["back_to_back_again_us"]) / 2.0
+        r["slowdown"] = r["after_idle_us"] / base
+        print(f"| {r['env_id']} | {r['back_to_back_us']:.0f} | {r['after_idle_us']:.0f} | "
+              f"{r['back_to_back_again_us']:.0f} | {r['slowdown']:.2f}x |")
     print(f"\nwall time {run_s:.1f} s")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"machine": info, "args": vars(args), "rows": rows, "targets": targets, "wall_s": run_s},
+            json.dump({"machine": info, "args": vars(args), "rows": rows, "targets": targets,
+                       "independent_processes": machine_rows, "step_after_idle": idle_rows, "wall_s": run_s},
                       fh, indent=2)
     return 0
 

@@ -295,10 +295,12 @@ def load_sensor(name_or_path: str = "sensors") -> dict:
 
 def merged(base: dict, overrides: dict | None, schema: dict[str, str], where: str) -> dict:
     """A copy of ``base`` with validated ``overrides`` on top (``None``: no overrides; anything but a
-    mapping is a ValueError, an empty list included).  A scene config is checked as a whole too."""
+    mapping is a ValueError, an empty list included).  A scene config is checked as a whole too.
+    Without overrides the copy is shallow (its lists are ``base``'s): callers only read it."""
+    if overrides is None:
+        return dict(base)
     out = copy.deepcopy(base)
-    if overrides is not None:
-        out.update(validate(overrides, schema, where, complete=False))
-        if schema is SCENE_SCHEMA:
-            check_scene(out, where)
+    out.update(validate(overrides, schema, where, complete=False))
+    if schema is SCENE_SCHEMA:
+        check_scene(out, where)
     return out

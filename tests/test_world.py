@@ -144,6 +144,28 @@ def test_detection_error_grows_with_occlusion():
         dense.close()
 
 
+@pytest.mark.parametrize("env_id", ["berry_env/PickCluster-v0", "berry_env/PickDense-v0", "berry_env/Harvest-v0"])
+def test_culled_occlusion_rays_count_what_every_ray_against_every_body_counts(env_id, make_env):
+    """The camera's occlusion count casts only the rays that pass some body's bounding sphere or
+    the gripper's box, against those bodies only; it must equal the plain rule: cast every ray
+    against everything, and count those whose first hit is neither nothing nor the target."""
+    env = make_env(env_id)
+    checked = hidden_seen = 0
+    for seed in range(12 if "Harvest" not in env_id else 4):
+        env.reset(seed=seed)
+        world = env.unwrapped.world
+        c = world.client
+        targets = [0] + [i for i, b in enumerate(world.berries) if b.spec.ripe and i != 0][:6]
+        for i in targets:
+            cam, pts = world.sight_lines(i)
+            first_hits = c.rayTestBatch([cam.tolist()] * len(pts), pts.tolist())
+            plain = sum(1 for h in first_hits if h[0] not in (-1, world.berries[i].uid))
+            assert world._count_hidden(i, cam, pts, gripper_placed=True) == plain, (seed, i)
+            checked += 1
+            hidden_seen += plain
+    assert checked >= 12 and hidden_seen > 0  # the comparison saw hidden rays, not only clear views
+
+
 def test_ir_sensors_see_a_swallowed_berry(make_env):
     env = make_env("berry_env/PickIsolated-v0", sunlight=[0.0, 0.0], berry_tilt_deg=[0, 0])
     env.reset(seed=4)

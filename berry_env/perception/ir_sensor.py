@@ -122,14 +122,12 @@ def relative_response(distance, spec: IRSensorSpec = DEFAULT_IR_SPEC):
     0 for an infinite distance (the beam hits nothing).
     """
     d = np.asarray(distance, dtype=float)
-    if np.any(np.isnan(d)) or np.any(d < 0):
+    if not (d >= 0.0).all():  # NaN fails this too
         raise ValueError(f"IR beam distance must be >= 0 m (inf = nothing hit), got {distance!r}")
     m = spec.falloff_exponent
     k = 2.0 / (m - 2.0)
-    with np.errstate(over="ignore", invalid="ignore"):
-        x = d / spec.peak_distance
-        out = x**2 * (1.0 + k) / (1.0 + k * x**m)
-    out = np.where(np.isinf(d), 0.0, out)
+    x = np.where(d == np.inf, 0.0, d) / spec.peak_distance  # x = 0 gives 0: nothing hit, no signal
+    out = x**2 * (1.0 + k) / (1.0 + k * x**m)
     return float(out) if np.ndim(distance) == 0 else out
 
 
@@ -139,7 +137,8 @@ def reflected_signal(distance, reflectance=1.0, spec: IRSensorSpec = DEFAULT_IR_
 
 
 def _adc(value: np.ndarray, spec: IRSensorSpec) -> np.ndarray:
-    return np.clip(np.rint(value), 0, spec.adc_full_scale)
+    """[counts] the ADC's reading of ``value``: rounded and held to 0..full scale."""
+    return np.minimum(np.maximum(0.0, np.rint(value)), spec.adc_full_scale)  # as np.clip, -0.0 kept
 
 
 def read_counts(
@@ -164,7 +163,7 @@ def read_counts(
     on = _adc(signal + ambient_on + rng.normal(0.0, spec.read_noise, shape), spec)
     if not led_filter:
         return on
-    off = _adc(np.broadcast_to(ambient_off, shape) + rng.normal(0.0, spec.read_noise, shape), spec)
+    off = _adc(ambient_off + rng.normal(0.0, spec.read_noise, shape), spec)
     return on - off
 
 
@@ -204,7 +203,7 @@ class AmbientLight:
             raise ValueError(f"AmbientLight.advance needs dt >= 0 s, got {dt!r}")
         decay = math.exp(-dt / self.time_constant)
         noise = self.level_std * math.sqrt(max(0.0, 1.0 - decay**2)) * rng.normal()
-        self.level = float(np.clip(self.mean_level + (self.level - self.mean_level) * decay + noise, 0.0, 1.0))
+        self.level = min(max(self.mean_level + (self.level - self.mean_level) * decay + noise, 0.0), 1.0)
         return self.counts
 
     @property

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from berry_env.gripper.geometry import GripperGeometry
-from berry_env.gripper.kinematics import cutter_angle, finger_angle
+from berry_env.gripper.kinematics import finger_angle
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec
 
 MOUNT_JOINTS = (0, 1, 2)
@@ -302,7 +302,8 @@ class GripperBody:
         servo_key = (self.servo_angle, self._finger_torque, self.trapdoor_open)
         if servo_key != self._sent_servo:
             q = self.finger_q_of_servo(self.servo_angle)
-            beta = float(cutter_angle(self.servo_angle, self.geometry))
+            # cutter_angle(phi), written out: this runs whenever the servo moves (phi is in range here)
+            beta = self.geometry.cutter_ratio * -self.servo_angle if self.servo_angle < 0.0 else 0.0
             for link, torque in zip(FINGER_LINKS, self._finger_torque):
                 c.setJointMotorControl2(
                     self.uid, link, c.POSITION_CONTROL, targetPosition=q, force=torque,
@@ -315,6 +316,11 @@ class GripperBody:
             c.setJointMotorControl2(self.uid, TRAPDOOR_LINK, c.POSITION_CONTROL, targetPosition=door, force=5.0)
             self._sent_servo = servo_key
         return [mount_position[k] + v[k] * dt for k in range(3)]
+
+    @property
+    def num_links(self) -> int:
+        """Links of the multibody (its base is link -1)."""
+        return self._num_links
 
     @property
     def velocity(self) -> np.ndarray:

@@ -94,19 +94,25 @@ class LeafSpec:
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Quaternion (x, y, z, w) turning unit vector a onto unit vector b."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    axis = np.cross(a, b)
-    s = np.linalg.norm(axis)
-    cos = float(np.clip(a @ b, -1.0, 1.0))
+    """Quaternion (x, y, z, w) turning unit vector a onto unit vector b.
+
+    Written out for speed (it runs for every berry placed), with NumPy's own dot products,
+    so the result is bit for bit that of ``np.linalg.norm``, ``np.cross`` and ``np.clip``."""
+    a = a / math.sqrt(float(a.dot(a)))
+    b = b / math.sqrt(float(b.dot(b)))
+    a0, a1, a2 = (float(v) for v in a)
+    b0, b1, b2 = (float(v) for v in b)
+    axis = np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+    s = math.sqrt(float(axis.dot(axis)))
+    cos = min(max(float(a @ b), -1.0), 1.0)
     if s < 1e-12:
         if cos > 0:
             return np.array([0.0, 0.0, 0.0, 1.0])
         return np.array([1.0, 0.0, 0.0, 0.0])
     angle = math.atan2(s, cos)
-    axis = axis / s
-    return np.concatenate([axis * math.sin(angle / 2.0), [math.cos(angle / 2.0)]])
+    half_sin = math.sin(angle / 2.0)
+    return np.array([float(axis[0]) / s * half_sin, float(axis[1]) / s * half_sin, float(axis[2]) / s * half_sin,
+                     math.cos(angle / 2.0)])
 
 
 def _quat_rotate(q, v) -> np.ndarray:
@@ -207,6 +213,23 @@ def create_leaf_body(client, k: int, materials: MaterialSpec, size: float, visua
     uid = c.createMultiBody(materials.leaf_mass, col, vis, _park_position(k, row=1))
     c.changeDynamics(uid, -1, collisionMargin=HULL_MARGIN)
     return uid
+
+
+_BOUND_SAFETY = 0.001
+"""[m] added to the bounding radii below, against round-off; ours."""
+
+
+def berry_bounding_radius(spec: BerrySpec) -> float:
+    """[m] radius of a sphere about the fruit's middle (half its length down its axis from the
+    calyx) that holds its whole collision hull, margin included."""
+    shape = spec.shape
+    polygon = 2.0 / (1.0 + math.cos(math.pi / _HULL_AZIMUTHS))  # as in ``berry_hull``
+    return math.hypot(shape.length / 2.0, spec.shoulder_diameter / 2.0 * polygon) + 2.0 * HULL_MARGIN + _BOUND_SAFETY
+
+
+def leaf_bounding_radius(size: float, materials: MaterialSpec) -> float:
+    """[m] radius of a sphere about a placed leaf's centre that holds its whole plate, margin included."""
+    return math.hypot(size / 2.0, 0.4 * size, materials.leaf_thickness / 2.0) + 2.0 * HULL_MARGIN + _BOUND_SAFETY
 
 
 def _park_position(k: int, row: int = 0) -> list[float]:

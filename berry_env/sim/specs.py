@@ -40,8 +40,17 @@ class SimSpec:
     """[-] Bullet's constraint-solver iterations.  Ours: Bullet's default of 50 costs
     more time for no change we could see in the berries' swing."""
 
+    contact_breaking_threshold: float = 0.02
+    """[m] Bullet's ``contactBreakingThreshold``: every body's bounding box is grown by it
+    before the broadphase pairs bodies, so pairs closer than this get contact points
+    before they touch.  Bullet's default, kept on purpose: at 2 mm (sized to our 14-45 mm
+    bodies) Bullet's step took 25 % less time in PickDense (482 against 635 us), but
+    fingers then sank 11.5-12.9 mm into hanging berries in ``tests/test_physics_fuzz.py``,
+    over its 10.5 mm bound (at 5 mm: 11.1-12.9 mm, at 10 mm: 12.8 mm), since a finger tip
+    moving 21 mm per physics step needs its contact found before it arrives."""
+
     def __post_init__(self) -> None:
-        _check_positive(self, ("timestep", "substeps", "solver_iterations"))
+        _check_positive(self, ("timestep", "substeps", "solver_iterations", "contact_breaking_threshold"))
 
     @property
     def control_period(self) -> float:

@@ -33,13 +33,15 @@ from berry_env.gripper.geometry import GripperGeometry
 from berry_env.perception.ir_sensor import REFLECTANCE, AmbientLight, IRCalibration, IRSensorSpec, read_counts
 from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, TRAPDOOR_LINK, GripperBody
 from berry_env.sim.plant import (
-    REFERENCE_DIAMETER, BerryBody, create_berry_body, create_leaf_body, park, place_berry, place_leaf,
+    REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, leaf_bounding_radius, create_leaf_body, park, place_berry, place_leaf,
 )
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 
 COLLIDE_DEFAULT, COLLIDE_FRUIT, COLLIDE_GROUND, COLLIDE_LEAF, COLLIDE_ALL = 1, 8, 16, 64, -1
 """Bullet collision filter bits: a pair collides if each one's group meets the other's mask."""
+BERRY_GROUP = COLLIDE_DEFAULT | COLLIDE_FRUIT
+"""A berry's collision filter group."""
 
 GRAVITY = 9.81
 """[m/s^2] standard gravity."""
@@ -152,11 +154,11 @@ def _rotate_many(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     ux, uy, uz, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
     tx, ty, tz = 2.0 * (uy * vz - uz * vy), 2.0 * (uz * vx - ux * vz), 2.0 * (ux * vy - uy * vx)
-    return np.column_stack([
-        vx + w * tx + (uy * tz - uz * ty),
-        vy + w * ty + (uz * tx - ux * tz),
-        vz + w * tz + (ux * ty - uy * tx),
-    ])
+    out = np.empty_like(v)
+    out[:, 0] = vx + w * tx + (uy * tz - uz * ty)
+    out[:, 1] = vy + w * ty + (uz * tx - ux * tz)
+    out[:, 2] = vz + w * tz + (ux * ty - uy * tx)
+    return out
 
 
 class BerryWorld:
@@ -231,8 +233,9 @@ class BerryWorld:
             uid, built_size = self._leaf_pool[k]
             self.leaves.append((uid, place_leaf(c, uid, spec, self.materials, built_size)))
         self.berry_index = {b.uid: i for i, b in enumerate(self.berries)}
-        self._com_offsets = np.array([b.com_offset for b in self.berries])
-        self._fruit_axes = np.array([b.fruit_axis for b in self.berries])
+        self._berry_uids = [b.uid for b in self.berries]
+        # each fruit's centre-of-mass offset from its calyx, then its axis, in its own frame
+        self._fruit_frame_vectors = np.array([b.com_offset for b in self.berries] + [b.fruit_axis for b in self.berries])
         self._shoulder_depths = np.array([b.spec.shape.shoulder_depth for b in self.berries])
         self._anchors = np.array([b.spec.anchor for b in self.berries])
         self._stem_lengths = np.array([b.spec.stem_length for b in self.berries])
@@ -273,6 +276,7 @@ class BerryWorld:
             numSubSteps=self.sim.substeps,
             numSolverIterations=self.sim.solver_iterations,
             deterministicOverlappingPairs=1,
+            contactBreakingThreshold=self.sim.contact_breaking_threshold,
         )
         c.setGravity(0.0, 0.0, -GRAVITY)
         if self.visual:
@@ -311,11 +315,13 @@ class BerryWorld:
                                  REFERENCE_DIAMETER) for k in range(n_berries)]
             self._leaf_pool = [(create_leaf_body(c, k, self.materials, _LEAF_BUILD_SIZE, False), _LEAF_BUILD_SIZE)
                                for k in range(n_leaves)]
+        self._filters = {uid: (BERRY_GROUP, COLLIDE_ALL) for uid, _ in self._berry_pool}
+        self._filters.update({uid: (COLLIDE_LEAF, COLLIDE_ALL & ~COLLIDE_GROUND) for uid, _ in self._leaf_pool})
+        for uid, (group, mask) in self._filters.items():
+            c.setCollisionFilterGroupMask(uid, -1, group, mask)
         for k, (uid, _) in enumerate(self._berry_pool):
-            c.setCollisionFilterGroupMask(uid, -1, COLLIDE_DEFAULT | COLLIDE_FRUIT, COLLIDE_ALL)
             park(c, uid, k, 0)
         for k, (uid, _) in enumerate(self._leaf_pool):
-            c.setCollisionFilterGroupMask(uid, -1, COLLIDE_LEAF, COLLIDE_ALL & ~COLLIDE_GROUND)
             park(c, uid, k, 1)
         self._saved_state = c.saveState()
         self._pools = pools
@@ -370,37 +376,21 @@ class BerryWorld:
         return bool(abs(rel[0]) < lx / 2 and abs(rel[1]) < ly / 2 and -0.005 < rel[2] < depth + 0.02)
 
     def detect(self, rng: np.random.Generator, index: int = 0) -> Detection:
-        """The camera's detection of berry ``index`` (see ``_detect``)."""
-        return self._detect(rng, index)
+        """The camera's detection of berry ``index`` during an episode (see ``_detect``): the
+        gripper may be in the camera's way then."""
+        return self._detect(rng, index, gripper_placed=True)
 
-    def _detect(self, rng: np.random.Generator, index: int = 0) -> Detection:
+    def _detect(self, rng: np.random.Generator, index: int = 0, gripper_placed: bool = False) -> Detection:
         """The RGB-D detection of the target: truth plus an error that grows with occlusion.
 
         Occlusion is measured in the sim: rays from the camera to points spread
         over the target's camera-facing side; the share that first hit anything
         else is the hidden fraction.  Error std per axis = sigma + occlusion_sigma x hidden.
         """
-        c, scene = self.client, self.scene
-        target = self.berries[index]
+        scene, target = self.scene, self.berries[index]
         centre = self.fruit_shoulder_centre(index)
-        cam = centre + CAMERA_OFFSET
-        shape = target.spec.shape
-        # points on the visible side: a grid over the projected silhouette
-        u = np.linspace(-0.8, 0.8, 8)
-        v = np.linspace(-0.2, 0.9, OCCLUSION_RAYS // 8)
-        pts = []
-        to_cam = (cam - centre) / np.linalg.norm(cam - centre)
-        side = np.cross(to_cam, [0.0, 0.0, 1.0])
-        side /= np.linalg.norm(side)
-        for vi in v:
-            depth = shape.shoulder_depth + vi * (shape.length - shape.shoulder_depth)
-            rad = float(shape.radius_at_depth(min(max(depth, 0.0), shape.length)))
-            for ui in u:
-                pts.append(centre + np.array([0, 0, -(depth - shape.shoulder_depth)]) + side * ui * rad
-                           + to_cam * rad * math.sqrt(max(0.0, 1 - ui * ui)) * 0.5)
-        pts = np.array(pts)
-        hits = c.rayTestBatch([cam.tolist()] * len(pts), pts.tolist())
-        hidden = sum(1 for h in hits if h[0] not in (-1, target.uid))
+        cam, pts = self.sight_lines(index)
+        hidden = self._count_hidden(index, cam, pts, gripper_placed)
         occlusion = hidden / len(pts)
         sigma = scene.detection_sigma + scene.detection_occlusion_sigma * occlusion
         d_sigma = scene.diameter_sigma + scene.diameter_occlusion_sigma * occlusion
@@ -408,17 +398,91 @@ class BerryWorld:
         det_diameter = float(target.spec.shoulder_diameter + rng.normal(0.0, d_sigma))
         return Detection(det_centre, det_diameter, occlusion)
 
+    def sight_lines(self, index: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's position [m] and the ``OCCLUSION_RAYS`` points [m] (inside berry ``index``,
+        halfway from its camera-facing surface to its axis) that its occlusion rays aim at."""
+        target = self.berries[index]
+        centre = self.fruit_shoulder_centre(index)
+        cam = centre + CAMERA_OFFSET
+        shape = target.spec.shape
+        # a grid over the projected silhouette, rows along the axis
+        u = np.linspace(-0.8, 0.8, 8)
+        v = np.linspace(-0.2, 0.9, OCCLUSION_RAYS // 8)
+        to_cam = (cam - centre) / np.linalg.norm(cam - centre)
+        side = np.cross(to_cam, [0.0, 0.0, 1.0])
+        side /= np.linalg.norm(side)
+        depth = shape.shoulder_depth + v * (shape.length - shape.shoulder_depth)
+        rad = shape.radius_at_depth(np.minimum(np.maximum(depth, 0.0), shape.length))[:, None, None]
+        drop = np.zeros((len(v), 1, 3))
+        drop[:, 0, 2] = -(depth - shape.shoulder_depth)
+        bulge = np.sqrt(np.maximum(0.0, 1 - u * u))[None, :, None]
+        pts = (centre + drop + side * u[None, :, None] * rad + to_cam * rad * bulge * 0.5).reshape(-1, 3)
+        return cam, pts
+
+    def _count_hidden(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool) -> int:
+        """How many of the sight lines from ``cam`` to ``pts`` (points inside berry ``index``,
+        halfway to its axis) are blocked by another body.
+
+        No body overlaps the target, so a line is blocked exactly when it meets a body other than
+        the target.  Only the lines that pass through some other fruit's or leaf's bounding sphere
+        are cast, and only against those bodies (and the gripper, if placed and in the way of
+        some line): Bullet's simple broadphase,
+        which determinism needs, tests every ray against every body (a ray that meets a hull costs
+        10-30 us, one that misses ~1 us, measured), so the rest are left out of the test by their
+        collision filter group for these rays.  Ground and gutter are never in the way."""
+        c = self.client
+        calyx, axis, _ = self.fruit_states()
+        others = [i for i in range(len(self.berries)) if i != index]
+        uids = [self.berries[i].uid for i in others] + [uid for uid, _ in self.leaves]
+        lengths = np.array([self.berries[i].spec.shape.length for i in others])
+        centres = [calyx[others] + axis[others] * (lengths / 2.0)[:, None]] if others else []
+        if self.leaves:
+            centres.append(np.array([c.getBasePositionAndOrientation(uid)[0] for uid, _ in self.leaves]))
+        centres = np.concatenate(centres) if centres else np.zeros((0, 3))
+        radii = np.array([berry_bounding_radius(self.berries[i].spec) for i in others]
+                         + [leaf_bounding_radius(lf.size, self.materials) for lf in self.scene.leaves])
+        seg = pts - cam  # (n, 3)
+        rel = centres - cam  # (m, 3)
+        t = np.clip(seg @ rel.T / np.einsum("nk,nk->n", seg, seg)[:, None], 0.0, 1.0)  # (n, m)
+        gap = cam + t[:, :, None] * seg[:, None, :] - centres[None]
+        meets = np.einsum("nmk,nmk->nm", gap, gap) < radii[None] ** 2
+        rays = meets.any(axis=1)
+        gripper_in_way = False
+        if gripper_placed:  # the gripper's bounding box, from Bullet, against each line (slab test)
+            boxes = np.array([c.getAABB(self.gripper.uid, link) for link in range(-1, self.gripper.num_links)])
+            low, high = boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_low, t_high = (low - cam) / seg, (high - cam) / seg
+            enter = np.nanmax(np.minimum(t_low, t_high), axis=1)
+            leave = np.nanmin(np.maximum(t_low, t_high), axis=1)
+            through = (enter <= leave) & (leave >= 0.0) & (enter <= 1.0)
+            gripper_in_way = bool(through.any())
+            rays |= through
+        if not rays.any():
+            return 0
+        left_out = [self.berries[index].uid] + [u for u, needed in zip(uids, meets.any(axis=0)) if not needed]
+        for uid in left_out:
+            c.setCollisionFilterGroupMask(uid, -1, 0, COLLIDE_ALL)
+        mask = COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_in_way else 0)
+        n = int(rays.sum())
+        hits = c.rayTestBatch([cam.tolist()] * n, pts[rays].tolist(), collisionFilterMask=mask)
+        for uid in left_out:
+            c.setCollisionFilterGroupMask(uid, -1, *self._filters[uid])
+        return sum(1 for h in hits if h[0] != -1)
+
     # ----------------------------------------------------------------- reading
     def fruit_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(calyx, unit axis calyx -> tip, shoulder centre) of every fruit, (n, 3) arrays [m],
         read from Bullet once per physics update and cached."""
         if self._fruit_cache is None:
-            c = self.client
-            poses = [c.getBasePositionAndOrientation(b.uid) for b in self.berries]
+            get_pose = self.client.getBasePositionAndOrientation
+            poses = [get_pose(uid) for uid in self._berry_uids]
             com = np.array([p[0] for p in poses])
             q = np.array([p[1] for p in poses])
-            calyx = com - _rotate_many(q, self._com_offsets)
-            axis = _rotate_many(q, self._fruit_axes)
+            n = len(poses)
+            turned = _rotate_many(np.concatenate([q, q]), self._fruit_frame_vectors)  # one pass for both
+            calyx = com - turned[:n]
+            axis = turned[n:]
             shoulder = calyx + axis * self._shoulder_depths[:, None]
             self._fruit_cache = (calyx, axis, shoulder)
         return self._fruit_cache

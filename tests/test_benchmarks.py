@@ -1,0 +1,41 @@
+"""The speed benchmarks run end to end (tiny runs: the figures themselves come from full runs,
+see benchmarks/README.md) and print every table they promise."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(script: str, *args: str, tmp_path: Path) -> tuple[str, dict]:
+    out = tmp_path / "figures.json"
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args, "--json", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout, json.loads(out.read_text())
+
+
+def test_env_speed_measures_every_id_in_rounds(tmp_path):
+    import berry_env
+
+    text, figures = _run("env_speed.py", "--steps", "40", "--resets", "2", "--rounds", "2", tmp_path=tmp_path)
+    measured = {r["env_id"] for r in figures["rows"]}
+    assert set(berry_env.ENV_IDS) <= measured
+    for r in figures["rows"]:
+        assert len(r["steps_per_s_rounds"]) == 2 and r["steps_per_s"] > 0 and r["reset_ms"] > 0
+    assert "| part | us per step | share |" in text
+    assert "berry stability" in text
+
+
+def test_vec_scaling_measures_the_vector_envs_and_the_machine(tmp_path):
+    text, figures = _run("vec_scaling.py", "--env", "berry_env/PickIsolated-v0", "--steps", "40", "--warmup", "5",
+                         "--repeats", "1", tmp_path=tmp_path)
+    kinds = {(r["vector_env"], r["workers"]) for r in figures["rows"]}
+    assert {("AsyncVectorEnv", 2), ("SubprocVecEnv", 2), ("SyncVectorEnv", 1), ("DummyVecEnv", 1)} <= kinds
+    assert [r["processes"] for r in figures["independent_processes"]] == [1, 2]
+    assert all(r["steps_per_s"] > 0 for r in figures["independent_processes"])
+    idle = figures["step_after_idle"][0]
+    assert idle["back_to_back_us"] > 0 and idle["after_idle_us"] > 0
+    assert "independent processes" in text and "after sleeping" in text
