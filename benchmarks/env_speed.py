@@ -15,8 +15,10 @@ seen at any step, which must stay under ``MAX_HANGING_SPEED``.
 
 The machine's speed drifts over a run (the same row measured 850-1300 steps/s within
 minutes on the 2-core machine), so every row is measured ``--rounds`` times, the rows
-taking turns, and the table gives each row's median over the rounds; "vs Panda" is the
-median of the per-round ratios to Panda, which cancels the drift between rounds.
+taking turns, each round with its own seeds, and the table gives each row's median over
+the rounds.  Panda is measured again right before each berry env id in every round, and
+"vs Panda" is the median of each row's ratios to the Panda run just before it, which
+cancels the drift; the Panda row gives the median of all its runs.
 panda-gym is a benchmark-only dependency (``pip install panda-gym``); without it
 the reference row is skipped and says so.
 """
@@ -135,22 +137,30 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3, help="times every row is measured, rows taking turns")
     parser.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = parser.parse_args()
-    configs = []
     try:
         import panda_gym  # noqa: F401
 
-        configs.append(("PandaPickAndPlace-v3", True, False))
+        has_panda = True
     except ImportError:
+        has_panda = False
         print("panda-gym not installed: no reference row (pip install panda-gym)")
-    for env_id in berry_env.ENV_IDS:
-        for cut in (True, False):
-            configs.append((env_id, cut, True))
-    rounds = [[measure(env_id, args.steps, args.resets, cut=cut, berry=berry) for env_id, cut, berry in configs]
-              for _ in range(args.rounds)]
-    rows = [combine([r[k] for r in rounds], [r[0] for r in rounds]) for k in range(len(configs))]
-    if rows and rows[0]["env_id"].startswith("Panda"):
+    configs = [(env_id, cut) for env_id in berry_env.ENV_IDS for cut in (True, False)]
+    runs = {k: [] for k in range(len(configs))}
+    panda_runs, panda_for = [], {k: [] for k in range(len(configs))}
+    for r in range(args.rounds):
+        seed = 1000 * r  # each round its own episodes: a row's figure is not one seed's 10 episodes
+        for k, (env_id, cut) in enumerate(configs):
+            if has_panda and cut:  # Panda again right before each berry env: its figure is of the same minute
+                panda_runs.append(measure("PandaPickAndPlace-v3", args.steps, args.resets, seed=seed, berry=False))
+            runs[k].append(measure(env_id, args.steps, args.resets, seed=seed, cut=cut))
+            if has_panda:
+                panda_for[k].append(panda_runs[-1])
+    rows = []
+    if has_panda:
+        rows.append(combine(panda_runs, panda_runs))
         rows[0]["actions"] = "random"
-    has_ref = bool(rows) and rows[0]["env_id"].startswith("Panda")
+    rows += [combine(runs[k], panda_for[k] or runs[k]) for k in range(len(configs))]
+    has_ref = has_panda
     print(f"\n{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
           f"{args.steps} random-action steps per env and round, median of {args.rounds} rounds\n")
     print("| env | actions | steps/s | vs Panda | episodes | reset [ms] | fastest hanging berry [m/s] |")

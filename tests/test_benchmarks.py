@@ -24,7 +24,9 @@ def test_env_speed_measures_every_id_in_rounds(tmp_path):
     measured = {r["env_id"] for r in figures["rows"]}
     assert set(berry_env.ENV_IDS) <= measured
     for r in figures["rows"]:
-        assert len(r["steps_per_s_rounds"]) == 2 and r["steps_per_s"] > 0 and r["reset_ms"] > 0
+        # Panda runs again before each berry env id in each round
+        runs = 2 * len(berry_env.ENV_IDS) if r["env_id"].startswith("Panda") else 2
+        assert len(r["steps_per_s_rounds"]) == runs and r["steps_per_s"] > 0 and r["reset_ms"] > 0
     assert "| part | us per step | share |" in text
     assert "berry stability" in text
 

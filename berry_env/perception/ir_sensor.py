@@ -158,7 +158,12 @@ def read_counts(
     is read(on) - read(off), else read(on).  Returns float counts (integers
     after quantisation; the filtered value may be negative by noise).
     """
-    signal = np.asarray(reflected_signal(distance, reflectance, spec), dtype=float)
+    d = np.asarray(distance, dtype=float)
+    refl = np.asarray(reflectance, dtype=float)
+    if (d == np.inf).all() and np.isfinite(refl).all():  # no beam hits anything (most samples): no LED signal
+        signal = np.zeros(np.broadcast_shapes(d.shape, refl.shape))  # what reflected_signal gives, bit for bit
+    else:
+        signal = np.asarray(reflected_signal(d, refl, spec), dtype=float)
     shape = signal.shape
     on = _adc(signal + ambient_on + rng.normal(0.0, spec.read_noise, shape), spec)
     if not led_filter:

@@ -32,6 +32,7 @@ MOUNT_JOINTS = (0, 1, 2)
 MOUNT_ROOT = (0.0, 0.0, 1.8)
 """[m] world position of the mount's fixed root, above the plant and out of the way;
 joint positions of the three sliders are the gripper origin minus this."""
+_MOUNT_ROOT_ARRAY = np.array(MOUNT_ROOT)
 FINGER_LINKS = (3, 4, 5, 6, 7, 8)
 TRAPDOOR_LINK = 9
 BLADE_LINKS = (10, 11)
@@ -347,7 +348,7 @@ class GripperBody:
         then fingers, trapdoor and blades [rad]."""
         states = self.client.getJointStates(self.uid, range(self._num_links))
         q = np.array([s[0] for s in states])
-        q[:3] += MOUNT_ROOT
+        q[:3] += _MOUNT_ROOT_ARRAY
         return q
 
     def ir_rays(self, mount_position, finger_q, length: float, start_inset: float):
@@ -360,9 +361,10 @@ class GripperBody:
         """
         g = self.geometry
         starts, ends, thetas = [], [], []
-        mx, my, mz = (float(v) for v in mount_position)
+        mx, my, mz = mount_position.tolist() if isinstance(mount_position, np.ndarray) else map(float, mount_position)
+        finger_q = finger_q.tolist() if isinstance(finger_q, np.ndarray) else [float(v) for v in finger_q]
         for k, (cos_az, sin_az) in enumerate(self._active_dirs):
-            theta = g.closed_finger_angle + float(finger_q[2 * k])
+            theta = g.closed_finger_angle + finger_q[2 * k]
             ct, st = math.cos(theta), math.sin(theta)
             horiz = g.joint_circle_radius - g.ir_mount_distance * ct - start_inset * st
             height = g.ir_mount_distance * st - start_inset * ct

@@ -60,7 +60,8 @@ def inside_ring_all(world) -> np.ndarray:
     the fingers where they are (their mean joint angle, not the servo's command)."""
     g = world.geometry
     rel = world.fruit_states()[2] - world.mount_position()
-    theta = g.closed_finger_angle + float(np.mean(world.finger_q()))
+    q = world.finger_q()
+    theta = g.closed_finger_angle + float(np.add.reduce(q)) / q.size  # np.mean, without its overhead
     top = g.finger_length * math.sin(theta)
     opening = max(g.joint_circle_radius - g.finger_length * math.cos(theta), 0.0)
     attached = np.array([b.attached for b in world.berries])
@@ -75,8 +76,7 @@ def inside_ring(world, i: int) -> bool:
 def outcome(world) -> dict:
     """The episode's outcome so far, from the world's bookkeeping."""
     st = world.state
-    others = np.arange(len(world.berries)) != 0
-    wrong = np.flatnonzero(others & (st.cut | st.torn | st.in_container))
+    wrong = np.flatnonzero((st.cut | st.torn | st.in_container)[1:]) + 1  # berries other than the target
     target_cut = bool(st.cut[0])
     success = bool(target_cut and st.in_container[0] and not st.damaged.any() and wrong.size == 0)
     stem = float(st.stem_length_left[0]) * 1000.0 if target_cut else None  # None, not NaN: NaN != NaN
@@ -84,8 +84,8 @@ def outcome(world) -> dict:
         "is_success": success,
         "target_cut": target_cut,
         "target_in_container": bool(st.in_container[0]),
-        "damaged": tuple(int(i) for i in np.flatnonzero(st.damaged)),
-        "wrong_berries": tuple(int(i) for i in wrong),
+        "damaged": tuple(np.flatnonzero(st.damaged).tolist()),
+        "wrong_berries": tuple(wrong.tolist()),
         "stem_length_mm": stem,
     }
 
@@ -103,7 +103,7 @@ def step_reward(world, weights: RewardWeights, sparse: bool, newly_damaged: int,
         terms["alignment"] = -weights.alignment_weight * min(math.hypot(rel[0], rel[1]) / _ALIGN_SCALE, 1.0)
         if ring[0]:
             terms["swallow"] = weights.swallow_weight
-    crowd = int(ring[1:].sum())
+    crowd = int(np.count_nonzero(ring[1:]))
     terms["neighbours"] = -weights.neighbour_weight * crowd
     terms["damage"] = -weights.damage_weight * newly_damaged
     terms["time"] = -weights.time_weight
