@@ -16,9 +16,10 @@ seen at any step, which must stay under ``MAX_HANGING_SPEED``.
 The machine's speed drifts over a run (the same row measured 850-1300 steps/s within
 minutes on the 2-core machine), so every row is measured ``--rounds`` times, the rows
 taking turns, each round with its own seeds, and the table gives each row's median over
-the rounds.  Panda is measured again right before each berry env id in every round, and
+the rounds.  Panda is measured again right before each berry row in every round, and
 "vs Panda" is the median of each row's ratios to the Panda run just before it, which
-cancels the drift; the Panda row gives the median of all its runs.
+cancels the drift (the lowest and highest of those ratios are printed beside it); the
+Panda row gives the median of all its runs.
 panda-gym is a benchmark-only dependency (``pip install panda-gym``); without it
 the reference row is skipped and says so.
 """
@@ -81,12 +82,15 @@ def measure(env_id: str, steps: int, resets: int, seed: int = 0, berry: bool = T
 
 def combine(runs: list[dict], panda_runs: list[dict]) -> dict:
     """One row from its rounds: the median steps/s and reset time, the median ratio to Panda's
-    steps/s in the same round, the fastest hanging berry of all rounds."""
+    steps/s measured just before it, the episodes of all rounds, the fastest hanging berry of all rounds."""
     row = dict(runs[0])
     row["steps_per_s"] = float(np.median([r["steps_per_s"] for r in runs]))
     row["reset_ms"] = float(np.median([r["reset_ms"] for r in runs]))
-    row["vs_panda"] = float(np.median([r["steps_per_s"] / p["steps_per_s"] for r, p in zip(runs, panda_runs)]))
+    ratios = [r["steps_per_s"] / p["steps_per_s"] for r, p in zip(runs, panda_runs)]
+    row["vs_panda"] = float(np.median(ratios))
+    row["vs_panda_rounds"] = ratios
     row["steps_per_s_rounds"] = [r["steps_per_s"] for r in runs]
+    row["episodes"] = sum(r["episodes"] for r in runs)
     if "fastest_hanging_berry_m_s" in row:
         row["fastest_hanging_berry_m_s"] = max(r["fastest_hanging_berry_m_s"] for r in runs)
     return row
@@ -150,7 +154,7 @@ def main() -> None:
     for r in range(args.rounds):
         seed = 1000 * r  # each round its own episodes: a row's figure is not one seed's 10 episodes
         for k, (env_id, cut) in enumerate(configs):
-            if has_panda and cut:  # Panda again right before each berry env: its figure is of the same minute
+            if has_panda:  # Panda again right before each berry row: the two figures are of the same minute
                 panda_runs.append(measure("PandaPickAndPlace-v3", args.steps, args.resets, seed=seed, berry=False))
             runs[k].append(measure(env_id, args.steps, args.resets, seed=seed, cut=cut))
             if has_panda:
@@ -163,12 +167,14 @@ def main() -> None:
     has_ref = has_panda
     print(f"\n{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
           f"{args.steps} random-action steps per env and round, median of {args.rounds} rounds\n")
-    print("| env | actions | steps/s | vs Panda | episodes | reset [ms] | fastest hanging berry [m/s] |")
-    print("|---|---|---:|---:|---:|---:|---:|")
+    print("| env | actions | steps/s | vs Panda | vs Panda, lowest-highest round | episodes | reset [ms] | fastest hanging berry [m/s] |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         rel = f"{r['vs_panda']:.2f}x" if has_ref else "-"
+        spread = (f"{min(r['vs_panda_rounds']):.2f}-{max(r['vs_panda_rounds']):.2f}x"
+                  if has_ref and not r["env_id"].startswith("Panda") else "-")
         fast = f"{r['fastest_hanging_berry_m_s']:.3f}" if "fastest_hanging_berry_m_s" in r else "-"
-        print(f"| {r['env_id']} | {r['actions']} | {r['steps_per_s']:.0f} | {rel} | {r['episodes']} "
+        print(f"| {r['env_id']} | {r['actions']} | {r['steps_per_s']:.0f} | {rel} | {spread} | {r['episodes']} "
               f"| {r['reset_ms']:.2f} | {fast} |")
     prof = profile_step("berry_env/PickDense-v0", min(args.steps, 2000))
     print("\nberry_env/PickDense-v0, one motion step (random, no cut), CPU time:\n")
