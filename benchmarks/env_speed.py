@@ -2,7 +2,7 @@
 PandaPickAndPlace-v3 measured in the same run as the reference, and the
 stability of the berries under random actions.
 
-    python benchmarks/env_speed.py [--steps 3000] [--resets 50] [--rounds 3] [--json out.json]
+    python benchmarks/env_speed.py [--env ID ...] [--steps 3000] [--resets 50] [--rounds 3] [--json out.json]
 
 Every env gets the same kind of load: uniformly random actions from a seeded
 action space, reset when an episode ends (resets counted in the step time, as
@@ -139,6 +139,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--resets", type=int, default=50)
     parser.add_argument("--rounds", type=int, default=3, help="times every row is measured, rows taking turns")
+    parser.add_argument("--env", nargs="+", default=list(berry_env.ENV_IDS), help="berry_env ids (default: all)")
     parser.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = parser.parse_args()
     try:
@@ -148,7 +149,7 @@ def main() -> None:
     except ImportError:
         has_panda = False
         print("panda-gym not installed: no reference row (pip install panda-gym)")
-    configs = [(env_id, cut) for env_id in berry_env.ENV_IDS for cut in (True, False)]
+    configs = [(env_id, cut) for env_id in args.env for cut in (True, False)]
     runs = {k: [] for k in range(len(configs))}
     panda_runs, panda_for = [], {k: [] for k in range(len(configs))}
     for r in range(args.rounds):
