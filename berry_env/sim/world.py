@@ -33,7 +33,8 @@ from berry_env.gripper.geometry import GripperGeometry
 from berry_env.perception.ir_sensor import REFLECTANCE, AmbientLight, IRCalibration, IRSensorSpec, read_counts
 from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, TRAPDOOR_LINK, GripperBody
 from berry_env.sim.plant import (
-    REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, leaf_bounding_radius, create_leaf_body, park, place_berry, place_leaf,
+    REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, create_leaf_body, leaf_bounding_radius,
+    park, place_berry, place_leaf,
 )
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
@@ -425,11 +426,11 @@ class BerryWorld:
 
         No body overlaps the target, so a line is blocked exactly when it meets a body other than
         the target.  Only the lines that pass through some other fruit's or leaf's bounding sphere
-        are cast, and only against those bodies (and the gripper, if placed and in the way of
-        some line): Bullet's simple broadphase,
-        which determinism needs, tests every ray against every body (a ray that meets a hull costs
-        10-30 us, one that misses ~1 us, measured), so the rest are left out of the test by their
-        collision filter group for these rays.  Ground and gutter are never in the way."""
+        are cast, and only against those bodies (and the gripper, if placed and in the way of some
+        line): Bullet's simple broadphase, which determinism needs, tests every ray against every
+        body (a ray that meets a hull costs 10-30 us, one that misses ~1 us, measured), so the rest
+        are left out of the test by their collision filter group for these rays.  Ground and gutter
+        are never in the way."""
         c = self.client
         calyx, axis, _ = self.fruit_states()
         others = [i for i in range(len(self.berries)) if i != index]
@@ -461,13 +462,15 @@ class BerryWorld:
         if not rays.any():
             return 0
         left_out = [self.berries[index].uid] + [u for u, needed in zip(uids, meets.any(axis=0)) if not needed]
-        for uid in left_out:
-            c.setCollisionFilterGroupMask(uid, -1, 0, COLLIDE_ALL)
         mask = COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_in_way else 0)
         n = int(rays.sum())
-        hits = c.rayTestBatch([cam.tolist()] * n, pts[rays].tolist(), collisionFilterMask=mask)
-        for uid in left_out:
-            c.setCollisionFilterGroupMask(uid, -1, *self._filters[uid])
+        try:
+            for uid in left_out:
+                c.setCollisionFilterGroupMask(uid, -1, 0, COLLIDE_ALL)
+            hits = c.rayTestBatch([cam.tolist()] * n, pts[rays].tolist(), collisionFilterMask=mask)
+        finally:  # each body's own filter back before anything else runs
+            for uid in left_out:
+                c.setCollisionFilterGroupMask(uid, -1, *self._filters[uid])
         return sum(1 for h in hits if h[0] != -1)
 
     # ----------------------------------------------------------------- reading
