@@ -20,6 +20,10 @@ the rounds.  Panda is measured again right before each berry row in every round,
 "vs Panda" is the median of each row's ratios to the Panda run just before it, which
 cancels the drift (the lowest and highest of those ratios are printed beside it); the
 Panda row gives the median of all its runs.
+
+Last, for Harvest-v0 and PickDense-v0 (when measured), Bullet's ``stepSimulation`` time per
+step with berries and leaves at rest allowed to fall asleep (as the world sets them) and with all
+of them kept awake: how cheap far berries are.
 panda-gym is a benchmark-only dependency (``pip install panda-gym``); without it
 the reference row is skipped and says so.
 """
@@ -94,6 +98,37 @@ def combine(runs: list[dict], panda_runs: list[dict]) -> dict:
     if "fastest_hanging_berry_m_s" in row:
         row["fastest_hanging_berry_m_s"] = max(r["fastest_hanging_berry_m_s"] for r in runs)
     return row
+
+
+def sleeping_saves(env_id: str, steps: int, seed: int = 0) -> dict:
+    """[us per env step] Bullet's ``stepSimulation`` time under random motion without the cut,
+    with berries and leaves allowed to sleep once at rest (as the world sets them) and with every
+    one of them kept awake: what sleeping saves on bodies the gripper does not touch."""
+    out = {"env_id": env_id}
+    for label, allow in (("sleeping_us", True), ("awake_us", False)):
+        env = gym.make(env_id)
+        world = env.unwrapped.world
+        world.allow_sleeping = allow
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        client, spent = world.client, [0.0]
+        step_simulation = client.stepSimulation
+
+        def timed(_f=step_simulation):
+            t = time.perf_counter()
+            _f()
+            spent[0] += time.perf_counter() - t
+
+        client.stepSimulation = timed
+        for _ in range(steps):
+            a = env.action_space.sample()
+            a[4] = -1.0
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        env.close()
+        out[label] = spent[0] / steps * 1e6
+    return out
 
 
 def profile_step(env_id: str, steps: int, seed: int = 0) -> dict:
@@ -183,12 +218,20 @@ def main() -> None:
     print("|---|---:|---:|")
     for k, v in prof.items():
         print(f"| {k} | {v:.0f} | {v / prof['total'] * 100:.0f} % |")
+    sleep_rows = [sleeping_saves(env_id, min(args.steps, 3000)) for env_id in ("berry_env/Harvest-v0", "berry_env/PickDense-v0")
+                  if env_id in args.env]
+    if sleep_rows:
+        print("\nBullet's stepSimulation per env step (random motion, no cut), bodies at rest sleeping or all kept awake:\n")
+        print("| env | sleeping [us] | all awake [us] |")
+        print("|---|---:|---:|")
+        for r in sleep_rows:
+            print(f"| {r['env_id']} | {r['sleeping_us']:.0f} | {r['awake_us']:.0f} |")
     unstable = [r["env_id"] for r in rows if r.get("fastest_hanging_berry_m_s", 0.0) > MAX_HANGING_SPEED]
     print(f"\nberry stability (every hanging berry under {MAX_HANGING_SPEED} m/s): "
           f"{'FAILED for ' + ', '.join(unstable) if unstable else 'ok'}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"rows": rows, "profile_us_per_step": prof}, fh, indent=2)
+            json.dump({"rows": rows, "profile_us_per_step": prof, "sleeping": sleep_rows}, fh, indent=2)
 
 
 if __name__ == "__main__":

@@ -29,6 +29,8 @@ def test_env_speed_measures_every_id_in_rounds(tmp_path):
         if not r["env_id"].startswith("Panda") and "vs_panda_rounds" in r:
             assert len(r["vs_panda_rounds"]) == 2
         assert len(r["steps_per_s_rounds"]) == runs and r["steps_per_s"] > 0 and r["reset_ms"] > 0
+    assert {r["env_id"] for r in figures["sleeping"]} == {"berry_env/Harvest-v0", "berry_env/PickDense-v0"}
+    assert all(r["sleeping_us"] > 0 and r["awake_us"] > 0 for r in figures["sleeping"])
     assert "| part | us per step | share |" in text
     assert "berry stability" in text
 

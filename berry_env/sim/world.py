@@ -201,6 +201,9 @@ class BerryWorld:
         self.leaves: list[tuple[int, int]] = []
         self.sim_time = 0.0
         self.closed = False
+        self.allow_sleeping = True
+        """Whether berries and leaves at rest may fall asleep (from an episode's second period on).
+        Set it False before a reset to keep every body awake all episode (for measurements)."""
 
     # ------------------------------------------------------------------ reset
     def reset(self, scene: SceneSpec, rng: np.random.Generator, punnet: bool = False,
@@ -538,6 +541,8 @@ class BerryWorld:
         per-body rest timer, which would otherwise carry over from the episode the pooled body
         served before (and change this episode's results in the last bits, measured)."""
         c = self.client
+        if not self.allow_sleeping:  # kept awake (benchmarks/env_speed.py measures what sleeping saves)
+            return
         for uid in [b.uid for b in self.berries] + [uid for uid, _ in self.leaves]:
             c.changeDynamics(uid, -1, activationState=c.ACTIVATION_STATE_ENABLE_SLEEPING)
 
