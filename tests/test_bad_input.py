@@ -178,12 +178,18 @@ def test_rejected_actions_leave_the_episode_unchanged(env_id, make_env):
         _same_step(a.step(act), b.step(act))
 
 
+def _twin_envs(make_env, env_id, seed):
+    """Two envs of ``env_id``, both reset with ``seed``: one gets the odd input, the other its plain twin."""
+    a, b = make_env(env_id), make_env(env_id)
+    a.reset(seed=seed)
+    b.reset(seed=seed)
+    return a, b
+
+
 def test_integer_and_other_real_actions_act_like_floats(env_id, make_env):
     """Ints, lists, tuples and every NumPy real dtype are numbers: bit-identical to float64."""
     n = ACTION_SIZE[env_id]
-    a, b = make_env(env_id), make_env(env_id)
-    a.reset(seed=3)
-    b.reset(seed=3)
+    a, b = _twin_envs(make_env, env_id, seed=3)
     rng = np.random.default_rng(4)
     kinds = [
         lambda v: v.astype(np.int64), lambda v: v.astype(np.int8), lambda v: v.astype(np.int32).tolist(),
@@ -202,9 +208,7 @@ def test_integer_and_other_real_actions_act_like_floats(env_id, make_env):
 
 def test_finite_actions_outside_the_box_are_clipped(env_id, make_env):
     n = ACTION_SIZE[env_id]
-    a, b = make_env(env_id), make_env(env_id)
-    a.reset(seed=5)
-    b.reset(seed=5)
+    a, b = _twin_envs(make_env, env_id, seed=5)
     rng = np.random.default_rng(6)
     for k in range(15):
         big = rng.uniform(-20, 20, n)
@@ -440,9 +444,7 @@ def test_rejected_resets_change_nothing(env_id, make_env):
     """After every bad reset: the episode under way goes on unchanged, the RNG was not reseeded,
     and a valid reset with a seed is the same as a fresh env's."""
     n = ACTION_SIZE[env_id]
-    a, b = make_env(env_id), make_env(env_id)
-    a.reset(seed=3)
-    b.reset(seed=3)
+    a, b = _twin_envs(make_env, env_id, seed=3)
     steps = iter(_valid_actions(len(RESET_CASES) + 1, n, seed=8))
     act = next(steps)
     _same_step(a.step(act), b.step(act))

@@ -133,10 +133,10 @@ def resolve_geometry(geometry: GripperGeometry | Mapping | None) -> GripperGeome
     for name, value in values.items():
         if name == "ir_sensor_azimuths":
             if not (isinstance(value, (tuple, list)) and len(value) == 3
-                    and all(_is_real(v) and math.isfinite(v) for v in value)):
+                    and all(cfgmod.is_number(v) for v in value)):
                 raise ValueError(f"geometry: ir_sensor_azimuths = {_short(value)} must be three finite angles [rad]")
             values[name] = tuple(float(v) for v in value)
-        elif not (_is_real(value) and math.isfinite(value)):
+        elif not cfgmod.is_number(value):
             raise ValueError(f"geometry: {name} = {_short(value)} must be a finite number (SI units: m, rad)")
     if not isinstance(geometry, GripperGeometry):
         geometry = GripperGeometry(**values)  # its __post_init__ checks the mechanism, naming the value

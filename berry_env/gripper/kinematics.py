@@ -139,6 +139,9 @@ def cutter_angle(phi, geometry: GripperGeometry = DEFAULT_GEOMETRY):
 
     Linear for phi < 0 (beta = cutter_ratio * -phi); 0 (blades open) for phi >= 0.
     """
+    if type(phi) is float and geometry.min_servo_angle <= phi <= geometry.max_servo_angle:
+        # the gripper's motor update calls this whenever the servo moves: no arrays for one float
+        return geometry.cutter_ratio * -phi if phi < 0.0 else 0.0
     phi_arr = _as_array(phi, "phi")
     _check_servo_angle(phi_arr, geometry)
     beta = geometry.cutter_ratio * np.clip(-phi_arr, 0.0, None)

@@ -124,6 +124,8 @@ def relative_response(distance, spec: IRSensorSpec = DEFAULT_IR_SPEC):
     d = np.asarray(distance, dtype=float)
     if not (d >= 0.0).all():  # NaN fails this too
         raise ValueError(f"IR beam distance must be >= 0 m (inf = nothing hit), got {distance!r}")
+    if (d == np.inf).all():  # no beam hits anything (most IR samples): no signal
+        return 0.0 if np.ndim(distance) == 0 else np.zeros(d.shape)
     m = spec.falloff_exponent
     k = 2.0 / (m - 2.0)
     x = np.where(d == np.inf, 0.0, d) / spec.peak_distance  # x = 0 gives 0: nothing hit, no signal
@@ -158,12 +160,7 @@ def read_counts(
     is read(on) - read(off), else read(on).  Returns float counts (integers
     after quantisation; the filtered value may be negative by noise).
     """
-    d = np.asarray(distance, dtype=float)
-    refl = np.asarray(reflectance, dtype=float)
-    if (d == np.inf).all() and np.isfinite(refl).all():  # no beam hits anything (most samples): no LED signal
-        signal = np.zeros(np.broadcast_shapes(d.shape, refl.shape))  # what reflected_signal gives, bit for bit
-    else:
-        signal = np.asarray(reflected_signal(d, refl, spec), dtype=float)
+    signal = np.asarray(reflected_signal(distance, reflectance, spec), dtype=float)
     shape = signal.shape
     on = _adc(signal + ambient_on + rng.normal(0.0, spec.read_noise, shape), spec)
     if not led_filter:

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from berry_env.gripper.geometry import GripperGeometry
-from berry_env.gripper.kinematics import finger_angle
+from berry_env.gripper.kinematics import cutter_angle, finger_angle
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec
 
 MOUNT_JOINTS = (0, 1, 2)
@@ -303,8 +303,7 @@ class GripperBody:
         servo_key = (self.servo_angle, self._finger_torque, self.trapdoor_open)
         if servo_key != self._sent_servo:
             q = self.finger_q_of_servo(self.servo_angle)
-            # cutter_angle(phi), written out: this runs whenever the servo moves (phi is in range here)
-            beta = self.geometry.cutter_ratio * -self.servo_angle if self.servo_angle < 0.0 else 0.0
+            beta = cutter_angle(self.servo_angle, self.geometry)
             for link, torque in zip(FINGER_LINKS, self._finger_torque):
                 c.setJointMotorControl2(
                     self.uid, link, c.POSITION_CONTROL, targetPosition=q, force=torque,
@@ -361,8 +360,8 @@ class GripperBody:
         """
         g = self.geometry
         starts, ends, thetas = [], [], []
-        mx, my, mz = mount_position.tolist() if isinstance(mount_position, np.ndarray) else map(float, mount_position)
-        finger_q = finger_q.tolist() if isinstance(finger_q, np.ndarray) else [float(v) for v in finger_q]
+        mx, my, mz = np.asarray(mount_position, dtype=float).tolist()
+        finger_q = np.asarray(finger_q, dtype=float).tolist()
         for k, (cos_az, sin_az) in enumerate(self._active_dirs):
             theta = g.closed_finger_angle + finger_q[2 * k]
             ct, st = math.cos(theta), math.sin(theta)

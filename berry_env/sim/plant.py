@@ -47,6 +47,8 @@ _HULL_AZIMUTHS = 12  # vertices per ring of the berry hull; ours: with the verti
 # polygon's mean radius is the model's, the hull is within +-1.7 % of the model all round (an octagon
 # would be +-4 %, which would dominate the IR diameter error)
 _HULL_RINGS = 8  # rings along the axis; ours
+_HULL_POLYGON = 2.0 / (1.0 + math.cos(math.pi / _HULL_AZIMUTHS))
+"""[-] vertex radius of the hull's rings per model radius: their polygons' mean radius is the model's."""
 HULL_MARGIN = 0.0003
 """[m] Bullet's collision margin on berry hulls.  Bullet inflates a convex hull by its margin
 (default ~1 mm here, seen by the IR rays); ours is 0.3 mm, and the vertices of the reference
@@ -138,10 +140,9 @@ def berry_hull(shape: BerryShape) -> tuple[np.ndarray, np.ndarray]:
     depth = np.linspace(0.0, shape.length, _HULL_RINGS)
     radius = np.asarray(shape.radius_at_depth(depth))
     az = np.linspace(0.0, 2.0 * math.pi, _HULL_AZIMUTHS, endpoint=False)
-    polygon = 2.0 / (1.0 + math.cos(math.pi / _HULL_AZIMUTHS))  # vertex radius / model radius
     verts = [[0.0, 0.0, -HULL_MARGIN]]
     for h, r in zip(depth[:-1], radius[:-1]):
-        rv = max(r * polygon - HULL_MARGIN, 0.0)
+        rv = max(r * _HULL_POLYGON - HULL_MARGIN, 0.0)
         for a in az:
             verts.append([rv * math.cos(a), rv * math.sin(a), -h])
     verts.append([0.0, 0.0, -shape.length + HULL_MARGIN])
@@ -223,8 +224,8 @@ def berry_bounding_radius(spec: BerrySpec) -> float:
     """[m] radius of a sphere about the fruit's middle (half its length down its axis from the
     calyx) that holds its whole collision hull, margin included."""
     shape = spec.shape
-    polygon = 2.0 / (1.0 + math.cos(math.pi / _HULL_AZIMUTHS))  # as in ``berry_hull``
-    return math.hypot(shape.length / 2.0, spec.shoulder_diameter / 2.0 * polygon) + 2.0 * HULL_MARGIN + _BOUND_SAFETY
+    return (math.hypot(shape.length / 2.0, spec.shoulder_diameter / 2.0 * _HULL_POLYGON)
+            + 2.0 * HULL_MARGIN + _BOUND_SAFETY)
 
 
 def leaf_bounding_radius(size: float, materials: MaterialSpec) -> float:
