@@ -13,7 +13,10 @@ Training envs are seeded ``seed, seed + 1, ...`` (one per worker, each
 continuing its own RNG), the evaluation env ``eval_seed`` (far from the
 training seeds: held out), re-seeded before every evaluation so that each
 evaluation replays the same episodes.  Workers are ``SubprocVecEnv`` processes started by
-``forkserver`` (SB3's default), built from ``gym.make`` of the registered id.
+``forkserver`` (SB3's default), built from ``gym.make`` of the registered id; they poll their
+pipe for ``worker_poll_s`` (default 2 ms) before they sleep on it
+(``agents.vec_env.PollingSubprocVecEnv``: the same episodes, faster on a virtual machine;
+``worker_poll_s: 0`` gives SB3's own ``SubprocVecEnv``).
 ``--resume CHECKPOINT.zip`` continues a run from a checkpoint.
 
 If a worker process dies during training (killed, out of memory, a segfault in the
@@ -42,11 +45,12 @@ import gymnasium as gym
 import yaml
 
 import berry_env  # noqa: F401
+from berry_env.vector import DEFAULT_POLL_S, check_poll_s
 
 TRAIN_KEYS = {
     "algo", "env_id", "env_kwargs", "n_envs", "vec_env", "seed", "eval_seed", "eval_episodes", "eval_freq",
     "total_timesteps", "checkpoint_freq", "residual", "residual_scale", "policy", "policy_kwargs", "hyperparams",
-    "out_dir", "device", "torch_threads",
+    "out_dir", "device", "torch_threads", "worker_poll_s",
 }
 REQUIRED = {"algo", "env_id", "total_timesteps", "seed", "eval_seed"}
 
@@ -88,8 +92,13 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("hyperparams", {})
     cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
     cfg.setdefault("device", "cpu")
+    cfg.setdefault("worker_poll_s", DEFAULT_POLL_S)
     if cfg["vec_env"] not in ("subproc", "dummy"):
         raise ValueError(f"{path}: vec_env must be 'subproc' or 'dummy', got {cfg['vec_env']!r}")
+    try:
+        check_poll_s(cfg["worker_poll_s"])
+    except ValueError as exc:
+        raise ValueError(f"{path}: worker_poll_s: {exc}") from None
     return cfg
 
 
@@ -122,9 +131,14 @@ def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None, f
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    from agents.vec_env import PollingSubprocVecEnv
+
     fn = functools.partial(make_env, cfg["env_id"], cfg["env_kwargs"], cfg["residual"], cfg["residual_scale"])
-    cls = SubprocVecEnv if (cfg["vec_env"] == "subproc" and (n_envs > 1 or force_subproc)) else DummyVecEnv
-    return make_vec_env(fn, n_envs=n_envs, seed=seed, vec_env_cls=cls,
+    cls, kwargs = DummyVecEnv, None
+    if cfg["vec_env"] == "subproc" and (n_envs > 1 or force_subproc):
+        poll_s = cfg.get("worker_poll_s", DEFAULT_POLL_S)
+        cls, kwargs = (PollingSubprocVecEnv, {"poll_s": poll_s}) if poll_s > 0 else (SubprocVecEnv, None)
+    return make_vec_env(fn, n_envs=n_envs, seed=seed, vec_env_cls=cls, vec_env_kwargs=kwargs,
                         monitor_dir=str(monitor_dir) if monitor_dir else None,
                         monitor_kwargs={"info_keywords": ("is_success",)})
 

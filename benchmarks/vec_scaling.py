@@ -11,7 +11,11 @@ Vector envs measured, for each env id:
 * Gymnasium ``AsyncVectorEnv`` with 1 and 2 worker processes (``context="forkserver"``);
 * Stable-Baselines3 ``SubprocVecEnv`` with 1 and 2 worker processes
   (``start_method="forkserver"``);
-* Stable-Baselines3 ``DummyVecEnv`` with 1 env, the single-process reference.
+* Stable-Baselines3 ``DummyVecEnv`` with 1 env, the single-process reference;
+* the same two kinds with workers that poll their pipe for up to 2 ms before they
+  sleep on it (``AsyncVectorEnv, polling``: ``worker=berry_env.vector.polling_worker``;
+  ``SubprocVecEnv, polling``: ``agents.vec_env.PollingSubprocVecEnv``), which spares a
+  worker the slow first step after a sleep (below).
 
 Load: uniformly random actions from a seeded generator (the same sequence for every
 vector env), with a berry_env action's cut command (``action[4]``) forced to -1, so
@@ -30,9 +34,10 @@ Target (the issue): 2 workers at least ``TARGET_SPEEDUP`` (1.8) times 1 worker o
 same kind, for the kinds with worker processes (AsyncVectorEnv, SubprocVecEnv).  The
 main process needs CPU too: it draws the actions, pickles them to the workers and
 unpickles and batches the observations, and it waits on pipes.  On a 2-core machine
-2 workers and the main process compete for the 2 cores, so 2 workers cannot reach 2x
-there; the more of a step's time is spent in the physics (the workers) the closer to
-2x it gets.  CPU columns, over the best repeat's wall time (100% = one core busy): ``main
+2 workers and the main process compete for the 2 cores.  A ratio above 2x is possible
+all the same: the 1-worker row pays for every sleep of the main process and its worker
+on their pipes (see "a step after idling" below), and with 2 polling workers both
+cores stay busy.  CPU columns, over the best repeat's wall time (100% = one core busy): ``main
 CPU`` this process, ``workers CPU`` its worker processes together, ``others CPU`` every
 other process on the machine (from /proc/stat): a speed-up missed while others use a
 core says the machine was shared, not that the vector env does not scale.
@@ -76,8 +81,10 @@ CONFIGS = (
     ("AsyncVectorEnv", 1), ("AsyncVectorEnv", 2),
     ("SubprocVecEnv", 1), ("SubprocVecEnv", 2),
     ("DummyVecEnv", 1),
+    ("AsyncVectorEnv, polling", 1), ("AsyncVectorEnv, polling", 2),
+    ("SubprocVecEnv, polling", 1), ("SubprocVecEnv, polling", 2),
 )
-PARALLEL_KINDS = ("AsyncVectorEnv", "SubprocVecEnv")
+PARALLEL_KINDS = ("AsyncVectorEnv", "SubprocVecEnv", "AsyncVectorEnv, polling", "SubprocVecEnv, polling")
 IDLE_S = 0.0004
 """[s] the sleep before each step in the step-after-idling measurement."""
 
@@ -146,10 +153,18 @@ def make_vec(kind: str, env_id: str, workers: int):
         return gym.vector.SyncVectorEnv(fns)
     if kind == "AsyncVectorEnv":
         return gym.vector.AsyncVectorEnv(fns, context="forkserver")
+    if kind == "AsyncVectorEnv, polling":
+        from berry_env.vector import polling_worker
+
+        return gym.vector.AsyncVectorEnv(fns, context="forkserver", worker=polling_worker)
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     if kind == "SubprocVecEnv":
         return SubprocVecEnv(fns, start_method="forkserver")
+    if kind == "SubprocVecEnv, polling":
+        from agents.vec_env import PollingSubprocVecEnv
+
+        return PollingSubprocVecEnv(fns, start_method="forkserver")
     if kind == "DummyVecEnv":
         return DummyVecEnv(fns)
     raise ValueError(f"unknown vector env kind {kind!r}")
@@ -169,7 +184,7 @@ def measure(kind: str, env_id: str, workers: int, steps: int, warmup: int, repea
     """Best-of-``repeats`` total env steps/s of ``steps`` env steps on ``workers`` envs."""
     t_make = time.perf_counter()
     vec = make_vec(kind, env_id, workers)
-    sb3 = kind in ("SubprocVecEnv", "DummyVecEnv")
+    sb3 = kind.startswith(("SubprocVecEnv", "DummyVecEnv"))
     try:
         if sb3:
             vec.seed(seed)

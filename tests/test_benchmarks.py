@@ -39,7 +39,8 @@ def test_vec_scaling_measures_the_vector_envs_and_the_machine(tmp_path):
     text, figures = _run("vec_scaling.py", "--env", "berry_env/PickIsolated-v0", "--steps", "40", "--warmup", "5",
                          "--repeats", "1", tmp_path=tmp_path)
     kinds = {(r["vector_env"], r["workers"]) for r in figures["rows"]}
-    assert {("AsyncVectorEnv", 2), ("SubprocVecEnv", 2), ("SyncVectorEnv", 1), ("DummyVecEnv", 1)} <= kinds
+    assert {("AsyncVectorEnv", 2), ("SubprocVecEnv", 2), ("SyncVectorEnv", 1), ("DummyVecEnv", 1),
+            ("AsyncVectorEnv, polling", 2), ("SubprocVecEnv, polling", 2)} <= kinds
     assert [r["processes"] for r in figures["independent_processes"]] == [1, 2]
     assert all(r["steps_per_s"] > 0 for r in figures["independent_processes"])
     idle = figures["step_after_idle"][0]

@@ -1,0 +1,119 @@
+"""Vector-env workers that poll their pipe (berry_env.vector, agents.vec_env): the same episodes
+as the stock workers, a polling time that is checked, and a connection that still blocks."""
+
+import functools
+import math
+import multiprocessing as mp
+import threading
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import berry_env  # noqa: F401  (registers the ids)
+from berry_env.vector import PollingConnection, check_poll_s, polling_worker, polling_worker_with
+
+ENV_ID = "berry_env:berry_env/PickCluster-v0"
+STEPS = 40  # PickCluster-v0 episodes reach past this; an autoreset is forced below
+
+
+def _actions(n_envs: int, seed: int = 5) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1.0, 1.0, size=(STEPS, n_envs, 5)).astype(np.float32)
+    actions[..., 4] = -1.0
+    actions[STEPS // 2, 0, 4] = 1.0  # env 0 cuts half way: its episode ends and the vector env resets it
+    return actions
+
+
+def _gymnasium_rollout(worker) -> list:
+    fns = [functools.partial(gym.make, ENV_ID) for _ in range(2)]
+    envs = gym.vector.AsyncVectorEnv(fns, context="forkserver", worker=worker)
+    try:
+        out = [envs.reset(seed=11)[0]]
+        for a in _actions(2):
+            obs, rew, term, trunc, _ = envs.step(a)
+            out += [obs, rew, term, trunc]
+        return out
+    finally:
+        envs.close()
+
+
+def test_polling_async_worker_gives_the_stock_workers_episodes():
+    stock, polled = _gymnasium_rollout(None), _gymnasium_rollout(polling_worker)
+    assert any(np.any(t) for t in stock[3::4]), "the forced cut should end an episode"
+    assert len(stock) == len(polled)
+    for a, b in zip(stock, polled):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_polling_subproc_vec_env_gives_subproc_vec_envs_episodes():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from agents.vec_env import PollingSubprocVecEnv
+
+    def rollout(cls, **kwargs):
+        venv = cls([functools.partial(gym.make, ENV_ID) for _ in range(2)], start_method="forkserver", **kwargs)
+        try:
+            venv.seed(11)
+            out = [venv.reset()]
+            for a in _actions(2):
+                obs, rew, done, _ = venv.step(a)
+                out += [obs, rew, done]
+            return out
+        finally:
+            venv.close()
+
+    stock = rollout(SubprocVecEnv)
+    polled = rollout(PollingSubprocVecEnv, poll_s=0.002)
+    assert any(np.any(d) for d in stock[3::3])
+    for a, b in zip(stock, polled):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("bad", [-0.001, math.nan, math.inf, "0.002", True, None])
+def test_a_bad_polling_time_is_named(bad):
+    with pytest.raises(ValueError, match="poll_s"):
+        check_poll_s(bad)
+    with pytest.raises(ValueError, match=repr(bad).replace("(", r"\(")):
+        polling_worker_with(bad)
+
+
+def test_a_bad_polling_time_fails_before_any_worker_starts():
+    from agents.vec_env import PollingSubprocVecEnv
+
+    before = set(mp.active_children())
+    with pytest.raises(ValueError, match="-1"):
+        PollingSubprocVecEnv([functools.partial(gym.make, ENV_ID)], poll_s=-1)
+    assert set(mp.active_children()) == before
+
+
+def test_polling_connection_returns_what_comes_during_and_after_its_polling_time():
+    here, there = mp.Pipe()
+    conn = PollingConnection(here, poll_s=0.05)
+    there.send("now")
+    assert conn.recv() == "now"
+    # sent while the connection polls
+    threading.Timer(0.01, there.send, args=("soon",)).start()
+    assert conn.recv() == "soon"
+    # sent after the polling time: recv has gone on to block, and still gets it
+    threading.Timer(0.2, there.send, args=("late",)).start()
+    t0 = time.perf_counter()
+    assert conn.recv() == "late"
+    assert time.perf_counter() - t0 >= 0.15
+    conn.send("reply")  # the rest is the wrapped connection's
+    assert there.recv() == "reply"
+    here.close(), there.close()
+
+
+def test_training_config_checks_the_polling_time(tmp_path):
+    from agents.train import load_config
+
+    path = tmp_path / "bad.yaml"
+    path.write_text("algo: ppo\nenv_id: berry_env/PickIsolated-v0\ntotal_timesteps: 100\nseed: 1\n"
+                    "eval_seed: 900000\nworker_poll_s: -0.5\n")
+    with pytest.raises(ValueError, match=r"worker_poll_s.*-0\.5"):
+        load_config(path)
+    path.write_text(path.read_text().replace("-0.5", "0"))
+    assert load_config(path)["worker_poll_s"] == 0
+
