@@ -73,15 +73,14 @@ class PollingConnection:
         return getattr(self._connection, name)
 
 
-def polling_worker(index, env_fn, pipe, parent_pipe, shared_memory, error_queue, autoreset_mode, semaphore,
+def polling_worker(index, env_fn, pipe, parent_pipe, shared_memory, error_queue, *rest,
                    poll_s: float = DEFAULT_POLL_S) -> None:
-    """Gymnasium's ``AsyncVectorEnv`` worker (its ``worker=`` argument, the same 8 arguments)
-    reading its commands through a ``PollingConnection``; ``poll_s`` [s] as there."""
+    """Gymnasium's ``AsyncVectorEnv`` worker (its ``worker=`` argument, with the arguments of the
+    installed Gymnasium's own worker: ``rest`` is its autoreset mode, and from Gymnasium 1.4 on its
+    semaphore) reading its commands through a ``PollingConnection``; ``poll_s`` [s] as there."""
     from gymnasium.vector.async_vector_env import _async_worker
 
-    _async_worker(index, env_fn, PollingConnection(pipe, poll_s), parent_pipe, shared_memory, error_queue,
-                  autoreset_mode, semaphore)
-
+    _async_worker(index, env_fn, PollingConnection(pipe, poll_s), parent_pipe, shared_memory, error_queue, *rest)
 
 def polling_worker_with(poll_s: float):
     """``polling_worker`` polling for ``poll_s`` [s], checked here (ValueError naming a bad value)

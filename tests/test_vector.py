@@ -117,3 +117,17 @@ def test_training_config_checks_the_polling_time(tmp_path):
     path.write_text(path.read_text().replace("-0.5", "0"))
     assert load_config(path)["worker_poll_s"] == 0
 
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")  # Gymnasium reports the worker's error as it re-raises it
+def test_an_env_error_in_a_polling_worker_reaches_the_main_process_named():
+    envs = gym.vector.AsyncVectorEnv([functools.partial(gym.make, ENV_ID)], context="forkserver",
+                                     worker=polling_worker)
+    try:
+        envs.reset(seed=0)
+        bad = np.zeros((1, 5), dtype=np.float32)
+        bad[0, 2] = np.nan
+        with pytest.raises(ValueError, match="nan"):
+            envs.step(bad)
+    finally:
+        envs.close()
