@@ -16,7 +16,8 @@ evaluation replays the same episodes.  Workers are ``SubprocVecEnv`` processes s
 ``forkserver`` (SB3's default), built from ``gym.make`` of the registered id; they poll their
 pipe for ``worker_poll_s`` (default 2 ms) before they sleep on it
 (``agents.vec_env.PollingSubprocVecEnv``: the same episodes, faster on a virtual machine;
-``worker_poll_s: 0`` gives SB3's own ``SubprocVecEnv``).
+``worker_poll_s: 0`` turns the polling off).  A worker that cannot build its env (a misspelt
+env kwarg, say) stops the run with a ``WorkerEnvBuildError`` that gives the worker's own error.
 ``--resume CHECKPOINT.zip`` continues a run from a checkpoint.
 
 If a worker process dies during training (killed, out of memory, a segfault in the
@@ -129,15 +130,14 @@ def _algo(name: str):
 
 def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None, force_subproc: bool = False):
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.vec_env import PollingSubprocVecEnv
 
     fn = functools.partial(make_env, cfg["env_id"], cfg["env_kwargs"], cfg["residual"], cfg["residual_scale"])
     cls, kwargs = DummyVecEnv, None
     if cfg["vec_env"] == "subproc" and (n_envs > 1 or force_subproc):
-        poll_s = cfg.get("worker_poll_s", DEFAULT_POLL_S)
-        cls, kwargs = (PollingSubprocVecEnv, {"poll_s": poll_s}) if poll_s > 0 else (SubprocVecEnv, None)
+        cls, kwargs = PollingSubprocVecEnv, {"poll_s": cfg.get("worker_poll_s", DEFAULT_POLL_S)}
     return make_vec_env(fn, n_envs=n_envs, seed=seed, vec_env_cls=cls, vec_env_kwargs=kwargs,
                         monitor_dir=str(monitor_dir) if monitor_dir else None,
                         monitor_kwargs={"info_keywords": ("is_success",)})
@@ -338,6 +338,8 @@ def ship(run_dir: Path, dest: Path, which: str = "best") -> Path:
 
 
 def main(argv=None) -> int:
+    from agents.vec_env import WorkerEnvBuildError
+
     parser = argparse.ArgumentParser(prog="berry train", description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", required=True)
     parser.add_argument("--resume", default=None, help="a checkpoint zip to continue from")
@@ -352,7 +354,7 @@ def main(argv=None) -> int:
         cfg["out_dir"] = args.out
     try:
         out = train(cfg, args.resume, progress_bar=not args.no_progress, config_path=args.config)
-    except WorkerCrashedError as exc:
+    except (WorkerCrashedError, WorkerEnvBuildError) as exc:
         print(f"berry train: error: {exc}", file=sys.stderr)
         return 1
     print(f"trained {cfg['algo']} on {cfg['env_id']}: {out / 'model.zip'}")

@@ -1,15 +1,24 @@
-"""SB3's ``SubprocVecEnv`` with workers that poll their pipe before they sleep on it.
+"""SB3's ``SubprocVecEnv`` with workers that poll their pipe before they sleep on it, and that
+say when they could not build their env.
 
 ``PollingSubprocVecEnv`` is ``SubprocVecEnv`` with SB3's own worker function reading its
 commands through ``berry_env.vector.PollingConnection`` (see ``berry_env/vector.py`` for
 why a sleeping worker is slow on a virtual machine, and what polling costs).  Commands,
-results and episodes are those of ``SubprocVecEnv``; only the start-up differs, and it
-follows SB3's (forkserver where the platform has it, else spawn).
+results and episodes are those of ``SubprocVecEnv``; the start-up follows SB3's
+(forkserver where the platform has it, else spawn).
+
+One more difference: each worker reports whether it built its env.  Where SB3's
+``SubprocVecEnv`` only sees a broken pipe when a worker's env constructor raises (a
+misspelt env kwarg, say), this one raises :class:`WorkerEnvBuildError` naming the worker and
+the worker's own exception, after stopping the other workers.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
+import traceback
+import types
 from collections.abc import Callable
 
 import gymnasium as gym
@@ -19,14 +28,46 @@ from stable_baselines3.common.vec_env.subproc_vec_env import _worker
 
 from berry_env.vector import DEFAULT_POLL_S, PollingConnection, check_poll_s
 
+_BUILT, _FAILED = "env built", "env build failed"
+_PIPE_ERRORS = (EOFError, BrokenPipeError, ConnectionResetError)
+
+
+class WorkerEnvBuildError(RuntimeError):
+    """A worker of a ``PollingSubprocVecEnv`` could not build its env.  ``worker`` is its index,
+    ``pid`` its process id, ``remote_type`` and ``remote_message`` the exception it raised (``None``
+    if it died without one, ``exitcode`` then says how), ``remote_traceback`` its traceback."""
+
+    def __init__(self, message: str, worker: int, pid: int | None, remote_type: str | None = None,
+                 remote_message: str | None = None, remote_traceback: str | None = None,
+                 exitcode: int | None = None) -> None:
+        super().__init__(message)
+        self.worker, self.pid, self.exitcode = worker, pid, exitcode
+        self.remote_type, self.remote_message, self.remote_traceback = remote_type, remote_message, remote_traceback
+
+
+def _build_and_report(env_fn: Callable[[], gym.Env], remote) -> gym.Env:
+    """Build the worker's env and tell the main process how that went (before SB3's worker loop)."""
+    try:
+        env = env_fn()
+    except BaseException as exc:
+        with contextlib.suppress(Exception):
+            remote.send((_FAILED, type(exc).__name__, str(exc), traceback.format_exc()))
+        raise
+    remote.send((_BUILT,))
+    return env
+
 
 def _polling_worker(remote, parent_remote, env_fn_wrapper, poll_s: float) -> None:
-    """SB3's worker, reading its commands through a ``PollingConnection``."""
-    _worker(PollingConnection(remote, poll_s), parent_remote, env_fn_wrapper)
+    """SB3's worker, reading its commands through a ``PollingConnection``, building its env
+    through ``_build_and_report``."""
+    build = types.SimpleNamespace(var=lambda: _build_and_report(env_fn_wrapper.var, remote))
+    _worker(PollingConnection(remote, poll_s), parent_remote, build)
 
 
 class PollingSubprocVecEnv(SubprocVecEnv):
-    """``SubprocVecEnv`` whose workers poll their pipe for up to ``poll_s`` [s] before blocking."""
+    """``SubprocVecEnv`` whose workers poll their pipe for up to ``poll_s`` [s] before blocking
+    (0: they block at once, as SB3's do), and report a failure to build their env as a
+    :class:`WorkerEnvBuildError`."""
 
     def __init__(self, env_fns: list[Callable[[], gym.Env]], start_method: str | None = None,
                  poll_s: float = DEFAULT_POLL_S) -> None:
@@ -44,6 +85,35 @@ class PollingSubprocVecEnv(SubprocVecEnv):
             process.start()
             self.processes.append(process)
             work_remote.close()
+        for i, remote in enumerate(self.remotes):
+            try:
+                report = remote.recv()
+            except _PIPE_ERRORS:
+                report = None
+            if report is None or report[0] != _BUILT:
+                raise self._build_failed(i, report)
         self.remotes[0].send(("get_spaces", None))
         observation_space, action_space = self.remotes[0].recv()
         VecEnv.__init__(self, len(env_fns), observation_space, action_space)
+
+    def _build_failed(self, i: int, report) -> WorkerEnvBuildError:
+        """Stop every worker and say why worker ``i`` has no env (``report``: what it sent, or None)."""
+        process = self.processes[i]
+        for remote in self.remotes:
+            with contextlib.suppress(Exception):
+                remote.close()
+        for p in self.processes:
+            p.join(timeout=5.0)
+            if p.is_alive():
+                p.terminate()
+                p.join(timeout=5.0)
+        self.closed = True
+        where = f"worker {i} of {len(self.processes)} (pid {process.pid})"
+        if report is not None and report[0] == _FAILED:
+            _, kind, message, tb = report
+            return WorkerEnvBuildError(f"{where} could not build its env: {kind}: {message}", i, process.pid,
+                                       kind, message, tb, process.exitcode)
+        code = process.exitcode
+        how = "still running" if code is None else (f"killed by signal {-code}" if code < 0 else f"exit code {code}")
+        return WorkerEnvBuildError(f"{where} died while building its env ({how}), without an exception to report",
+                                   i, process.pid, exitcode=code)

@@ -65,10 +65,11 @@ def test_polling_subproc_vec_env_gives_subproc_vec_envs_episodes():
             venv.close()
 
     stock = rollout(SubprocVecEnv)
-    polled = rollout(PollingSubprocVecEnv, poll_s=0.002)
     assert any(np.any(d) for d in stock[3::3])
-    for a, b in zip(stock, polled):
-        np.testing.assert_array_equal(a, b)
+    for poll_s in (0.002, 0.0):
+        polled = rollout(PollingSubprocVecEnv, poll_s=poll_s)
+        for a, b in zip(stock, polled):
+            np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize("bad", [-0.001, math.nan, math.inf, "0.002", True, None])
@@ -131,3 +132,34 @@ def test_an_env_error_in_a_polling_worker_reaches_the_main_process_named():
             envs.step(bad)
     finally:
         envs.close()
+
+
+def _exit_while_building():
+    import os
+
+    os._exit(3)
+
+
+def test_a_worker_that_cannot_build_its_env_is_named_with_its_error():
+    from agents.vec_env import PollingSubprocVecEnv, WorkerEnvBuildError
+
+    before = set(mp.active_children())
+    fns = [functools.partial(gym.make, ENV_ID), functools.partial(gym.make, ENV_ID, obs_mod="default")]
+    with pytest.raises(WorkerEnvBuildError, match=r"worker 1 of 2 .*could not build its env: ValueError: .*'obs_mod'") as err:
+        PollingSubprocVecEnv(fns, start_method="forkserver")
+    assert err.value.worker == 1 and err.value.remote_type == "ValueError"
+    assert "Traceback" in err.value.remote_traceback
+    with pytest.raises(WorkerEnvBuildError, match="worker 0 of 1 .*died while building its env .exit code 3."):
+        PollingSubprocVecEnv([_exit_while_building], start_method="forkserver")
+    assert set(mp.active_children()) == before
+
+
+def test_berry_train_names_a_misspelt_env_kwarg(tmp_path, capsys):
+    from agents.train import main
+
+    path = tmp_path / "typo.yaml"
+    path.write_text("algo: ppo\nenv_id: berry_env/PickIsolated-v0\nenv_kwargs: {obs_mod: default}\nn_envs: 2\n"
+                    f"total_timesteps: 256\nseed: 1\neval_seed: 900000\nout_dir: {tmp_path / 'run'}\n")
+    assert main(["--config", str(path), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "berry train: error: worker 0 of 2" in err and "'obs_mod'" in err
