@@ -12,6 +12,7 @@ datetimes and masked arrays with masked entries.
 
 import math
 import re
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -390,9 +391,25 @@ def test_bad_make_kwarg_fails_at_make_naming_key_and_value(env_id, kwargs, match
 @pytest.mark.parametrize("cls", [BerryPickEnv, HarvestEnv])
 @pytest.mark.parametrize("render_mode", [1, ["rgb_array"], "ascii"])
 def test_bad_render_mode_names_it(cls, render_mode):
-    # through the class: gym.make itself crashes on a non-string render_mode (see the report)
     with pytest.raises(ValueError, match=re.escape(f"render_mode={render_mode!r}")):
         cls(render_mode=render_mode)
+
+
+@pytest.mark.filterwarnings("ignore:.*not in the possible render_modes")  # Gymnasium's warning for "ascii"
+@pytest.mark.parametrize("render_mode", [1, 2.5, ["rgb_array"], "ascii"])
+def test_bad_render_mode_through_gym_make_names_it(env_id, render_mode):
+    # gym.make tests the mode against metadata["render_modes"] before the env's own check, and
+    # would otherwise end in an AttributeError ('int' object has no attribute 'endswith')
+    with pytest.raises(ValueError, match=re.escape(f"render_mode={render_mode!r}")):
+        gym.make(env_id, render_mode=render_mode)
+
+
+def test_human_render_mode_without_a_display_is_an_error_not_an_exit(env_id, monkeypatch):
+    # without this check PyBullet's GUI connection ends the whole process ("cannot connect to X server")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    with pytest.raises(RuntimeError, match="render_mode='human'.*DISPLAY is not set.*rgb_array"):
+        gym.make(env_id, render_mode="human")
 
 
 def test_numpy_numbers_are_accepted_as_config_values(make_env):

@@ -195,10 +195,23 @@ def decode_observation(obs, ir_spec: IRSensorSpec | None = None, geometry: Gripp
     }
 
 
+class _RenderModes(list):
+    """The render modes: a list whose ``in`` raises ValueError, naming the value, for a
+    render_mode that is neither None nor a string.  ``gym.make`` tests
+    ``render_mode not in metadata["render_modes"]`` before it builds the env and then calls
+    ``render_mode.endswith``, an AttributeError for ``render_mode=1``; this gives the env's own
+    error there instead."""
+
+    def __contains__(self, value) -> bool:
+        if value is not None and not isinstance(value, str):
+            raise ValueError(f"render_mode={value!r} is not one of {[None, *self]}")
+        return super().__contains__(value)
+
+
 class BerryPickEnv(gym.Env, EzPickle):
     """Pick the target berry of a scene; see the module docstring for spaces and reward."""
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    metadata = {"render_modes": _RenderModes(["human", "rgb_array"]), "render_fps": 20}
 
     def __init__(
         self,
@@ -222,8 +235,8 @@ class BerryPickEnv(gym.Env, EzPickle):
             neighbour_weight=neighbour_weight, damage_weight=damage_weight, time_weight=time_weight,
             success_weight=success_weight, failure_weight=failure_weight, **overrides,
         )
-        if render_mode is not None and not (isinstance(render_mode, str) and render_mode in self.metadata["render_modes"]):
-            raise ValueError(f"render_mode={render_mode!r} is not one of {[None] + self.metadata['render_modes']}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:  # a non-string raises there
+            raise ValueError(f"render_mode={render_mode!r} is not one of {[None, *self.metadata['render_modes']]}")
         if not (isinstance(obs_mode, str) and obs_mode in OBS_MODES):
             raise ValueError(f"obs_mode={obs_mode!r} is not one of {list(OBS_MODES)}")
         if not (isinstance(reward_type, str) and reward_type in REWARD_TYPES):

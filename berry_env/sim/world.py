@@ -22,6 +22,8 @@ before in this process or in a fresh one (tested).
 from __future__ import annotations
 
 import math
+import os
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -137,6 +139,14 @@ class EpisodeState:
         self.damage_cause = [""] * self.n
 
 
+def _require_display() -> None:
+    """RuntimeError unless PyBullet's GUI can open a window: on Linux it needs an X display, and
+    without one PyBullet ends the whole process ("cannot connect to X server") instead of raising."""
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        raise RuntimeError("render_mode='human' opens PyBullet's GUI window, which needs a display, and DISPLAY "
+                           "is not set; use render_mode='rgb_array' for images (env.render() returns them)")
+
+
 class _CachedBulletClient(BulletClient):
     """pybullet_utils' BulletClient, which builds a new ``functools.partial`` on every
     attribute lookup (and looks constants up through ``inspect``); this one keeps each bound
@@ -186,6 +196,8 @@ class BerryWorld:
         self.ir_spec = ir_spec
         self.led_filter = led_filter
         self.visual = visual or gui
+        if gui:
+            _require_display()
         self.client = _CachedBulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
         if not self.visual:  # no images wanted: the renderer plugin only costs time per body built
             self.client.unloadPlugin(self.client.loadPlugin("tinyRendererPlugin"))
