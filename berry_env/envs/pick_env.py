@@ -327,7 +327,7 @@ class BerryPickEnv(gym.Env, EzPickle):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        c = self.world.client
+        c = self.world.image_client()
         focus = self.detection.shoulder_centre - np.array([0.0, 0.0, 0.03])
         view = c.computeViewMatrix((focus + np.array([0.22, -0.30, -0.02])).tolist(), focus.tolist(), [0, 0, 1])
         proj = c.computeProjectionMatrixFOV(50.0, RENDER_WIDTH / RENDER_HEIGHT, 0.02, 3.0)
@@ -448,7 +448,7 @@ class BerryPickEnv(gym.Env, EzPickle):
 
     def _depth_image(self) -> np.ndarray:
         w, g = self.world, self.geometry
-        c = w.client
+        c = w.image_client()
         eye = w.mount_position() + np.array([0.0, 0.0, -g.container_height + 0.01])
         view = c.computeViewMatrix(eye.tolist(), (eye + np.array([0.0, 0.0, 1.0])).tolist(), [0, 1, 0])
         near = 0.01

@@ -180,14 +180,19 @@ _REFERENCE_SHAPE = BerryShape(REFERENCE_DIAMETER)
 _REFERENCE_COM_DEPTH, _REFERENCE_INERTIA = _mass_properties(_REFERENCE_SHAPE)
 
 
+def berry_body_mesh(diameter: float) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (n, 3) [m], triangle indices) of the hull of a berry of shoulder diameter
+    ``diameter`` [m] in its body's frame: origin at the centre of mass, axis -z."""
+    verts, tris = berry_hull(BerryShape(diameter))
+    return verts + np.array([0.0, 0.0, _REFERENCE_COM_DEPTH * diameter / REFERENCE_DIAMETER]), tris
+
+
 def create_berry_body(client, k: int, diameter: float, ripe: bool, visual: bool) -> int:
     """A parked berry body (pool slot ``k``) of shoulder diameter ``diameter`` [m], with its own
     hull (Bullet scales a body's shape itself, so bodies must not share one), origin at the
     centre of mass, axis -z."""
     c = client
-    shape = BerryShape(diameter)
-    verts, tris = berry_hull(shape)
-    verts = verts + np.array([0.0, 0.0, _REFERENCE_COM_DEPTH * diameter / REFERENCE_DIAMETER])
+    verts, tris = berry_body_mesh(diameter)
     col = c.createCollisionShape(c.GEOM_MESH, vertices=verts.tolist())
     vis = -1
     if visual:

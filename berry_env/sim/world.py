@@ -38,6 +38,7 @@ from berry_env.sim.plant import (
     REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, create_leaf_body, leaf_bounding_radius,
     park, place_berry, place_leaf,
 )
+from berry_env.sim.render_mirror import RenderMirror
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 
@@ -91,6 +92,12 @@ FINGER_SETTLE_TIME = 0.1
 _GRIPPER_PARK = np.array([-5.0, -5.0, 1.0])
 """[m] where the gripper waits between episodes: away from every other body (see ``_recycle``)."""
 _NO_WORKSPACE = (np.full(3, -np.inf), np.full(3, np.inf))
+_GROUND_HALF = [1.0, 1.0, 0.1]
+"""[m] half extents of the ground box (see ``_build``)."""
+_GUTTER_HALF = [0.6, GUTTER_WIDTH / 2.0, GUTTER_DEPTH / 2.0]
+_GUTTER_CENTRE = [0.0, GUTTER_WIDTH / 2.0 + 0.01, GUTTER_UNDERSIDE + GUTTER_DEPTH / 2.0]
+"""[m] the gutter box's half extents and centre (ours: 1.2 m of the row, its underside at
+``GUTTER_UNDERSIDE``, 1 cm behind the world origin's plane)."""
 _LEAF_BUILD_SIZE = 0.05
 """[m] size the pooled leaves are built at (and parked at, well apart); each episode scales them."""
 
@@ -137,6 +144,26 @@ class EpisodeState:
         self.stem_length_left = np.full(self.n, np.nan)
         self.max_press_force = np.zeros(self.n)
         self.damage_cause = [""] * self.n
+
+
+def _create_punnet(c, collide: bool, visual: bool) -> int:
+    """A static open tray at ``PUNNET_CENTRE`` (a compound of a floor and four walls) in client
+    ``c``: with its collision shape (colliding with fruit only) and/or its visual."""
+    (lx, ly, depth), t = PUNNET_SIZE, 0.003
+    halfs = [[lx / 2, ly / 2, t / 2], [t / 2, ly / 2, depth / 2], [t / 2, ly / 2, depth / 2],
+             [lx / 2, t / 2, depth / 2], [lx / 2, t / 2, depth / 2]]
+    poss = [[0, 0, t / 2], [-lx / 2, 0, depth / 2], [lx / 2, 0, depth / 2], [0, -ly / 2, depth / 2],
+            [0, ly / 2, depth / 2]]
+    col = c.createCollisionShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs,
+                                      collisionFramePositions=poss) if collide else -1
+    vis = -1
+    if visual:
+        vis = c.createVisualShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs, visualFramePositions=poss,
+                                       rgbaColors=[[0.2, 0.4, 0.8, 1.0]] * 5)
+    uid = c.createMultiBody(0.0, col, vis, list(PUNNET_CENTRE))
+    if collide:
+        c.setCollisionFilterGroupMask(uid, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
+    return uid
 
 
 def _require_display() -> None:
@@ -195,12 +222,23 @@ class BerryWorld:
         self.materials = materials
         self.ir_spec = ir_spec
         self.led_filter = led_filter
-        self.visual = visual or gui
+        # With the GUI, the physics bodies carry their visuals, built at each episode's sizes (the
+        # world is then rebuilt every episode).  Other worlds with pictures (render_mode="rgb_array",
+        # depth images) keep the pooled physics world of a world without, and take their pictures
+        # in a RenderMirror (render_mirror.py): the same episodes, and no memory growth per reset.
+        self.visual = gui
         if gui:
             _require_display()
         self.client = _CachedBulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
-        if not self.visual:  # no images wanted: the renderer plugin only costs time per body built
+        if not self.visual:  # no pictures here: the renderer plugin only costs time per body built
             self.client.unloadPlugin(self.client.loadPlugin("tinyRendererPlugin"))
+        self.mirror: RenderMirror | None = None
+        if visual and not gui:
+            self.mirror = RenderMirror(
+                _CachedBulletClient(connection_mode=pybullet.DIRECT), _GROUND_HALF, _GUTTER_HALF, _GUTTER_CENTRE,
+                lambda c: GripperBody(c, geometry, servo, mount, materials, _GRIPPER_PARK, *_NO_WORKSPACE, True).uid,
+                materials,
+            )
         if calibration == "ideal":
             self.calibration = IRCalibration.ideal(ir_spec)
         else:
@@ -228,8 +266,9 @@ class BerryWorld:
         episodes before).  A world built for the same pools is reused: the bodies of the last
         episode are parked, Bullet's state is restored to the one saved right after building
         (``restoreState``: contact caches and solver warm starts included), and the scene's bodies
-        are scaled and placed.  A world with visuals (render modes, depth images) is rebuilt every
-        episode instead, since visual shapes cannot be rescaled.
+        are scaled and placed.  A GUI world, whose bodies carry their visuals, is rebuilt every
+        episode instead, since visual shapes cannot be rescaled; the other worlds with pictures
+        keep theirs in ``self.mirror``.
         """
         c = self.client
         n_berries, n_leaves = len(scene.berries), len(scene.leaves)
@@ -257,6 +296,10 @@ class BerryWorld:
         self._stem_lengths = np.array([b.spec.stem_length for b in self.berries])
         self._fruit_cache = None
         self.leaf_uids = {uid for uid, _ in self.leaves}
+        if self.mirror is not None:
+            if punnet:
+                self.mirror.add_punnet(lambda mc: _create_punnet(mc, collide=False, visual=True))
+            self.mirror.place(self.berries, [(uid, spec) for (uid, _), spec in zip(self.leaves, scene.leaves)])
         self.state = EpisodeState(len(self.berries))
         self.sim_time = 0.0
 
@@ -300,17 +343,15 @@ class BerryWorld:
         # the ground as a box, not a plane: a plane's infinite bounding box would pair it with
         # every body in the broadphase (measured: 40 % of the step time); 0.2 m thick, so that a
         # 14 mm berry falling from the gutter (4.3 m/s, 36 mm per physics step) cannot pass through
-        ground_half = [1.0, 1.0, 0.1]
+        ground_half = _GROUND_HALF
         ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=[0.45, 0.36, 0.25, 1]) if self.visual else -1
         self.ground = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=ground_half), ground_vis,
                                         [0, 0, -ground_half[2]])
-        half = [0.6, GUTTER_WIDTH / 2.0, GUTTER_DEPTH / 2.0]
+        half = _GUTTER_HALF
         gutter_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=[0.9, 0.9, 0.9, 1]) if self.visual else -1
-        self.gutter = c.createMultiBody(
-            0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=half), gutter_vis,
-            [0.0, GUTTER_WIDTH / 2.0 + 0.01, GUTTER_UNDERSIDE + GUTTER_DEPTH / 2.0],
-        )
-        self.punnet = self._build_punnet() if punnet else None
+        self.gutter = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=half), gutter_vis,
+                                        _GUTTER_CENTRE)
+        self.punnet = _create_punnet(c, collide=True, visual=self.visual) if punnet else None
         # The ground collides with fruit only.  With the default filter the ground and the
         # gripper multibody (which never comes near it) cost 60 % of every step in Bullet 3.2.7
         # (measured in benchmarks/env_speed.py's history; cause inside Bullet not found).
@@ -365,23 +406,6 @@ class BerryWorld:
         c.performCollisionDetection()
         c.stepSimulation()
         c.restoreState(self._saved_state)
-
-    def _build_punnet(self) -> int:
-        """A static open tray at ``PUNNET_CENTRE`` (a compound of a floor and four walls)."""
-        c = self.client
-        (lx, ly, depth), t = PUNNET_SIZE, 0.003
-        halfs = [[lx / 2, ly / 2, t / 2], [t / 2, ly / 2, depth / 2], [t / 2, ly / 2, depth / 2],
-                 [lx / 2, t / 2, depth / 2], [lx / 2, t / 2, depth / 2]]
-        poss = [[0, 0, t / 2], [-lx / 2, 0, depth / 2], [lx / 2, 0, depth / 2], [0, -ly / 2, depth / 2],
-                [0, ly / 2, depth / 2]]
-        col = c.createCollisionShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs, collisionFramePositions=poss)
-        vis = -1
-        if self.visual:
-            vis = c.createVisualShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs, visualFramePositions=poss,
-                                           rgbaColors=[[0.2, 0.4, 0.8, 1.0]] * 5)
-        uid = c.createMultiBody(0.0, col, vis, list(PUNNET_CENTRE))
-        c.setCollisionFilterGroupMask(uid, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
-        return uid
 
     def in_punnet(self, point: np.ndarray) -> bool:
         """Whether a world point [m] lies inside the punnet."""
@@ -730,12 +754,25 @@ class BerryWorld:
         """[m/s] linear speed of every fruit."""
         return np.array([np.linalg.norm(self.client.getBaseVelocity(b.uid)[0]) for b in self.berries])
 
+    def image_client(self):
+        """The Bullet client to take pictures in (``getCameraImage``), up to date: the mirror's,
+        synced with the physics now, or with the GUI the physics client itself; ValueError for a
+        world built without pictures."""
+        if self.mirror is not None:
+            self.mirror.sync(self.client, self.gripper.uid, self.gripper.num_links)
+            return self.mirror.client
+        if self.visual:
+            return self.client
+        raise ValueError("this world was built without pictures (visual=False)")
+
     def close(self) -> None:
         if not self.closed:
-            try:
-                self.client.disconnect()
-            except pybullet.error:
-                pass
+            clients = [self.client] + ([self.mirror.client] if self.mirror is not None else [])
+            for client in clients:
+                try:
+                    client.disconnect()
+                except pybullet.error:
+                    pass
             self.closed = True
 
 
