@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from collections import defaultdict
 
-import numpy as np
 
 from berry_env.sim.plant import LEAF_COLOR, RIPE_COLOR, UNRIPE_COLOR, berry_body_mesh
 
