@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from collections import defaultdict
 
-
 from berry_env.sim.plant import LEAF_COLOR, RIPE_COLOR, UNRIPE_COLOR, berry_body_mesh
 
 VISUAL_DIAMETER_STEP = 0.0005
