@@ -111,14 +111,15 @@ def _bodies(env) -> int | None:
 
 def run_soak(env_id: str = "berry_env/PickDense-v0", resets: int = 10_000, steps: int = 100_000,
              warmup_resets: int = 500, sample_every: int = 1000, cut_prob: float = 0.01, seed: int = 0,
-             progress=None) -> dict:
+             progress=None, env_kwargs: dict | None = None) -> dict:
     """``resets`` resets and ``steps`` steps of ``gym.make(env_id)`` in this process (see the module
     docstring); returns the RSS ``samples``, the counts and times, and ``rss_growth`` of the samples
-    from the end of the warm-up.  ``progress(sample)`` is called with each sample."""
+    from the end of the warm-up.  ``progress(sample)`` is called with each sample; ``env_kwargs``
+    go to ``gym.make``."""
     if warmup_resets >= resets:
         raise ValueError(f"warmup_resets ({warmup_resets}) must be fewer than resets ({resets})")
     t_start = time.perf_counter()
-    env = gym.make(env_id)
+    env = gym.make(env_id, **(env_kwargs or {}))
     space = env.action_space
     berry = env_id.split(":")[-1].startswith("berry_env/")
     rng = np.random.default_rng(seed)
@@ -247,6 +248,7 @@ def main() -> int:
     parser.add_argument("--sample-every", type=int, default=1000, help="steps between RSS samples")
     parser.add_argument("--cut-prob", type=float, default=0.01, help="fraction of steps with the cut command on")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--obs-mode", default=None, help="a berry_env obs_mode (default: the env's), e.g. depth")
     parser.add_argument("--bound-mb", type=float, default=RSS_GROWTH_BOUND_MB)
     parser.add_argument("--table-rows", type=int, default=12, help="RSS samples shown in the table")
     parser.add_argument("--json", default=None, help="also write the result (every sample) to this JSON file")
@@ -257,8 +259,10 @@ def main() -> int:
             print(f"  {s['steps']:>7} steps {s['resets']:>6} resets {s['rss_mb']:8.1f} MB "
                   f"{s['elapsed_s']:7.1f} s {s['tag']}", file=sys.stderr, flush=True)
 
+    kwargs = {} if args.obs_mode is None else {"obs_mode": args.obs_mode}
     r = run_soak(args.env, args.resets, args.steps, args.warmup_resets, args.sample_every, args.cut_prob,
-                 args.seed, progress)
+                 args.seed, progress, kwargs)
+    r["env_kwargs"] = kwargs
     g = r["growth"]
     # the bound is the whole soak's, not scaled down for a shorter run
     passed, reasons = verdict(g, args.bound_mb)
@@ -266,7 +270,7 @@ def main() -> int:
              machine={"cpu": platform.processor() or platform.machine(), "cpu_count": os.cpu_count(),
                       "python": platform.python_version(), "platform": platform.platform()})
 
-    print(f"\n{r['env_id']}: {r['resets']} resets, {r['steps']} steps ({r['cuts']} with the cut command on, "
+    print(f"\n{r['env_id']}{' ' + str(kwargs) if kwargs else ''}: {r['resets']} resets, {r['steps']} steps ({r['cuts']} with the cut command on, "
           f"{r['episode_ends']} episode ends), one process; {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, Python {platform.python_version()}\n")
     s = r["samples"]
