@@ -40,11 +40,13 @@ def _gymnasium_rollout(worker) -> list:
 
 
 def test_polling_async_worker_gives_the_stock_workers_episodes():
-    stock, polled = _gymnasium_rollout(None), _gymnasium_rollout(polling_worker)
+    stock = _gymnasium_rollout(None)
     assert any(np.any(t) for t in stock[3::4]), "the forced cut should end an episode"
-    assert len(stock) == len(polled)
-    for a, b in zip(stock, polled):
-        np.testing.assert_array_equal(a, b)
+    for worker in (polling_worker, polling_worker_with(0.0)):
+        polled = _gymnasium_rollout(worker)
+        assert len(stock) == len(polled)
+        for a, b in zip(stock, polled):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_polling_subproc_vec_env_gives_subproc_vec_envs_episodes():

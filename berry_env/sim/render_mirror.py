@@ -34,6 +34,8 @@ VISUAL_LEAF_STEP = 0.001
 _HIDDEN = [0.0, 0.0, -50.0]
 """[m] where a visual body is built: far below the ground, outside every camera's view."""
 _TRANSPARENT = [0.0, 0.0, 0.0, 0.0]
+GROUND_COLOR = [0.45, 0.36, 0.25, 1.0]
+GUTTER_COLOR = [0.9, 0.9, 0.9, 1.0]
 
 
 class RenderMirror:
@@ -44,13 +46,12 @@ class RenderMirror:
         c = self.client = client
         self.materials = materials
         c.createMultiBody(0.0, -1, c.createVisualShape(c.GEOM_BOX, halfExtents=list(ground_half),
-                                                         rgbaColor=[0.45, 0.36, 0.25, 1]), [0, 0, -ground_half[2]])
+                                                         rgbaColor=GROUND_COLOR), [0, 0, -ground_half[2]])
         c.createMultiBody(0.0, -1, c.createVisualShape(c.GEOM_BOX, halfExtents=list(gutter_half),
-                                                         rgbaColor=[0.9, 0.9, 0.9, 1]), list(gutter_centre))
+                                                         rgbaColor=GUTTER_COLOR), list(gutter_centre))
         self.gripper_uid = make_gripper(c)
         self.punnet_uid = None
-        self._berry_visuals: dict[tuple[bool, int], list[int]] = defaultdict(list)
-        self._leaf_visuals: dict[int, list[int]] = defaultdict(list)
+        self._visuals: dict[tuple, list[int]] = defaultdict(list)  # ("berry", ripe, size) or ("leaf", size)
         self._colours: dict[int, list[float]] = {}  # visual uid -> its colour when shown
         self._shown: set[int] = set()
         self._pairs: list[tuple[int, int]] = []  # (physics uid, visual uid)
@@ -64,14 +65,14 @@ class RenderMirror:
         """Show a visual for each placed berry (``BerryBody``) and leaf ((uid, constraint) with its
         ``LeafSpec`` in ``leaves``), hide the rest; poses follow at ``sync``."""
         c = self.client
-        taken: dict = defaultdict(int)
         self._pairs = []
+        taken: dict = defaultdict(int)  # visuals of each size used so far this episode
         for b in berries:
-            key = (b.spec.ripe, int(round(b.spec.shoulder_diameter / VISUAL_DIAMETER_STEP)))
-            self._pairs.append((b.uid, self._visual(self._berry_visuals, key, taken, self._new_berry)))
+            key = ("berry", b.spec.ripe, int(round(b.spec.shoulder_diameter / VISUAL_DIAMETER_STEP)))
+            self._pairs.append((b.uid, self._visual(key, taken)))
         for uid, spec in leaves:
-            key = int(round(spec.size / VISUAL_LEAF_STEP))
-            self._pairs.append((uid, self._visual(self._leaf_visuals, key, taken, self._new_leaf)))
+            key = ("leaf", int(round(spec.size / VISUAL_LEAF_STEP)))
+            self._pairs.append((uid, self._visual(key, taken)))
         shown = {vis for _, vis in self._pairs}
         for uid in self._shown - shown:
             c.changeVisualShape(uid, -1, rgbaColor=_TRANSPARENT)
@@ -79,16 +80,16 @@ class RenderMirror:
             c.changeVisualShape(uid, -1, rgbaColor=self._colours[uid])
         self._shown = shown
 
-    def _visual(self, pool: dict, key, taken: dict, build) -> int:
-        """The next unused visual body of ``pool[key]`` this episode, built if there is none."""
-        k = taken[(id(pool), key)]
-        taken[(id(pool), key)] = k + 1
-        if k == len(pool[key]):
-            pool[key].append(build(key))
-        return pool[key][k]
+    def _visual(self, key: tuple, taken: dict) -> int:
+        """The next visual body of ``key`` not yet used this episode, built if there is none."""
+        k = taken[key]
+        taken[key] = k + 1
+        bodies = self._visuals[key]
+        if k == len(bodies):
+            bodies.append(self._new_berry(*key[1:]) if key[0] == "berry" else self._new_leaf(*key[1:]))
+        return bodies[k]
 
-    def _new_berry(self, key) -> int:
-        ripe, steps = key
+    def _new_berry(self, ripe: bool, steps: int) -> int:
         c = self.client
         verts, tris = berry_body_mesh(steps * VISUAL_DIAMETER_STEP)
         vis = c.createVisualShape(c.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(), rgbaColor=_TRANSPARENT)

@@ -38,7 +38,7 @@ from berry_env.sim.plant import (
     REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, create_leaf_body, leaf_bounding_radius,
     park, place_berry, place_leaf,
 )
-from berry_env.sim.render_mirror import RenderMirror
+from berry_env.sim.render_mirror import GROUND_COLOR, GUTTER_COLOR, RenderMirror
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 
@@ -344,11 +344,11 @@ class BerryWorld:
         # every body in the broadphase (measured: 40 % of the step time); 0.2 m thick, so that a
         # 14 mm berry falling from the gutter (4.3 m/s, 36 mm per physics step) cannot pass through
         ground_half = _GROUND_HALF
-        ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=[0.45, 0.36, 0.25, 1]) if self.visual else -1
+        ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=GROUND_COLOR) if self.visual else -1
         self.ground = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=ground_half), ground_vis,
                                         [0, 0, -ground_half[2]])
         half = _GUTTER_HALF
-        gutter_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=[0.9, 0.9, 0.9, 1]) if self.visual else -1
+        gutter_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=GUTTER_COLOR) if self.visual else -1
         self.gutter = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=half), gutter_vis,
                                         _GUTTER_CENTRE)
         self.punnet = _create_punnet(c, collide=True, visual=self.visual) if punnet else None
