@@ -46,7 +46,7 @@ import gymnasium as gym
 import yaml
 
 import berry_env  # noqa: F401
-from berry_env.vector import DEFAULT_POLL_S, check_poll_s
+from berry_env.vector import DEFAULT_POLL_S, PIPE_ERRORS, check_poll_s
 
 TRAIN_KEYS = {
     "algo", "env_id", "env_kwargs", "n_envs", "vec_env", "seed", "eval_seed", "eval_episodes", "eval_freq",
@@ -64,10 +64,6 @@ class WorkerCrashedError(RuntimeError):
     def __init__(self, message: str, dead: list, timestep: int, checkpoint: Path | None, resume_command: str):
         super().__init__(message)
         self.dead, self.timestep, self.checkpoint, self.resume_command = dead, timestep, checkpoint, resume_command
-
-
-# what SB3's SubprocVecEnv raises when the other end of a worker's pipe has gone away
-_PIPE_ERRORS = (EOFError, BrokenPipeError, ConnectionResetError)
 
 
 def load_config(path: str | Path) -> dict:
@@ -313,7 +309,7 @@ def train(cfg: dict, resume: str | None = None, progress_bar: bool = True, confi
     try:
         model.learn(total_timesteps=cfg["total_timesteps"], callback=callback_list, progress_bar=False,
                     reset_num_timesteps=resume is None)
-    except _PIPE_ERRORS as exc:
+    except PIPE_ERRORS as exc:  # a worker's end of its pipe has gone
         crashed = _worker_crashed(exc, model, cfg, {"training worker": env, "evaluation worker": eval_env}, out,
                                   resume, config_path, start_steps, t0, pbar)
         if crashed is None:

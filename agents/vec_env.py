@@ -26,10 +26,9 @@ from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper
 from stable_baselines3.common.vec_env.subproc_vec_env import _worker
 
-from berry_env.vector import DEFAULT_POLL_S, PollingConnection, check_poll_s
+from berry_env.vector import DEFAULT_POLL_S, PIPE_ERRORS, PollingConnection, check_poll_s
 
 _BUILT, _FAILED = "env built", "env build failed"
-_PIPE_ERRORS = (EOFError, BrokenPipeError, ConnectionResetError)
 
 
 class WorkerEnvBuildError(RuntimeError):
@@ -88,7 +87,7 @@ class PollingSubprocVecEnv(SubprocVecEnv):
         for i, remote in enumerate(self.remotes):
             try:
                 report = remote.recv()
-            except _PIPE_ERRORS:
+            except PIPE_ERRORS:
                 report = None
             if report is None or report[0] != _BUILT:
                 raise self._build_failed(i, report)

@@ -100,6 +100,22 @@ def combine(runs: list[dict], panda_runs: list[dict]) -> dict:
     return row
 
 
+def _motion_actions(env, steps: int) -> list:
+    """``steps`` random actions from the env's seeded action space, the cut command off."""
+    actions = [env.action_space.sample() for _ in range(steps)]
+    for a in actions:
+        a[4] = -1.0
+    return actions
+
+
+def _motion_steps(env, actions: list) -> None:
+    """Step ``env`` through ``actions``, resetting when an episode ends."""
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+
+
 def sleeping_saves(env_id: str, steps: int, seed: int = 0) -> dict:
     """[us per env step] Bullet's ``stepSimulation`` time under random motion without the cut,
     with berries and leaves allowed to sleep once at rest (as the world sets them) and with every
@@ -120,12 +136,7 @@ def sleeping_saves(env_id: str, steps: int, seed: int = 0) -> dict:
             spent[0] += time.perf_counter() - t
 
         client.stepSimulation = timed
-        for _ in range(steps):
-            a = env.action_space.sample()
-            a[4] = -1.0
-            _, _, term, trunc, _ = env.step(a)
-            if term or trunc:
-                env.reset()
+        _motion_steps(env, _motion_actions(env, steps))
         env.close()
         out[label] = spent[0] / steps * 1e6
     return out
@@ -154,13 +165,9 @@ def profile_step(env_id: str, steps: int, seed: int = 0) -> dict:
                 spent[_key] += time.process_time() - t
 
         setattr(client, name, timed)
-    actions = [env.action_space.sample() for _ in range(steps)]
+    actions = _motion_actions(env, steps)
     t0 = time.process_time()
-    for a in actions:
-        a[4] = -1.0
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            env.reset()
+    _motion_steps(env, actions)
     total = time.process_time() - t0
     env.close()
     row = {k: v / steps * 1e6 for k, v in spent.items()}
@@ -200,15 +207,14 @@ def main() -> None:
         rows.append(combine(panda_runs, panda_runs))
         rows[0]["actions"] = "random"
     rows += [combine(runs[k], panda_for[k] or runs[k]) for k in range(len(configs))]
-    has_ref = has_panda
     print(f"\n{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
           f"{args.steps} random-action steps per env and round, median of {args.rounds} rounds\n")
     print("| env | actions | steps/s | vs Panda | vs Panda, lowest-highest round | episodes | reset [ms] | fastest hanging berry [m/s] |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:
-        rel = f"{r['vs_panda']:.2f}x" if has_ref else "-"
+        rel = f"{r['vs_panda']:.2f}x" if has_panda else "-"
         spread = (f"{min(r['vs_panda_rounds']):.2f}-{max(r['vs_panda_rounds']):.2f}x"
-                  if has_ref and not r["env_id"].startswith("Panda") else "-")
+                  if has_panda and not r["env_id"].startswith("Panda") else "-")
         fast = f"{r['fastest_hanging_berry_m_s']:.3f}" if "fastest_hanging_berry_m_s" in r else "-"
         print(f"| {r['env_id']} | {r['actions']} | {r['steps_per_s']:.0f} | {rel} | {spread} | {r['episodes']} "
               f"| {r['reset_ms']:.2f} | {fast} |")

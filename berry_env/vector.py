@@ -36,6 +36,9 @@ import os
 import time
 from numbers import Real
 
+PIPE_ERRORS = (EOFError, BrokenPipeError, ConnectionResetError)
+"""What a ``multiprocessing`` connection raises when the process at its other end has gone."""
+
 DEFAULT_POLL_S = 0.002
 """[s] how long a worker polls its pipe before it blocks.  Our choice, because a vector env's
 next command normally comes within about one env step (about 1 ms for PickDense-v0 on the

@@ -226,11 +226,11 @@ class BerryWorld:
         # world is then rebuilt every episode).  Other worlds with pictures (render_mode="rgb_array",
         # depth images) keep the pooled physics world of a world without, and take their pictures
         # in a RenderMirror (render_mirror.py): the same episodes, and no memory growth per reset.
-        self.visual = gui
+        self.gui = gui
         if gui:
             _require_display()
         self.client = _CachedBulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
-        if not self.visual:  # no pictures here: the renderer plugin only costs time per body built
+        if not self.gui:  # no pictures in this client: the renderer plugin only costs time per body built
             self.client.unloadPlugin(self.client.loadPlugin("tinyRendererPlugin"))
         self.mirror: RenderMirror | None = None
         if visual and not gui:
@@ -273,11 +273,11 @@ class BerryWorld:
         c = self.client
         n_berries, n_leaves = len(scene.berries), len(scene.leaves)
         pools = (max(capacity[0], n_berries), max(capacity[1], n_leaves), bool(punnet))
-        if self.visual or pools != self._pools:
+        if self.gui or pools != self._pools:
             self._build(pools, scene)
         self._recycle()  # also after a build: a fresh world and a reused one must start alike
         self.scene = scene
-        if self.visual:
+        if self.gui:
             c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 0)
         self.berries = []
         for k, spec in enumerate(scene.berries):
@@ -320,7 +320,7 @@ class BerryWorld:
         )
         self.ambient.reset(rng)
         self._joints = self.gripper.joint_positions()
-        if self.visual:
+        if self.gui:
             c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 1)
         return detection
 
@@ -338,31 +338,31 @@ class BerryWorld:
             contactBreakingThreshold=self.sim.contact_breaking_threshold,
         )
         c.setGravity(0.0, 0.0, -GRAVITY)
-        if self.visual:
+        if self.gui:
             c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 0)
         # the ground as a box, not a plane: a plane's infinite bounding box would pair it with
         # every body in the broadphase (measured: 40 % of the step time); 0.2 m thick, so that a
         # 14 mm berry falling from the gutter (4.3 m/s, 36 mm per physics step) cannot pass through
         ground_half = _GROUND_HALF
-        ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=GROUND_COLOR) if self.visual else -1
+        ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=GROUND_COLOR) if self.gui else -1
         self.ground = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=ground_half), ground_vis,
                                         [0, 0, -ground_half[2]])
         half = _GUTTER_HALF
-        gutter_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=GUTTER_COLOR) if self.visual else -1
+        gutter_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=GUTTER_COLOR) if self.gui else -1
         self.gutter = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=half), gutter_vis,
                                         _GUTTER_CENTRE)
-        self.punnet = _create_punnet(c, collide=True, visual=self.visual) if punnet else None
+        self.punnet = _create_punnet(c, collide=True, visual=self.gui) if punnet else None
         # The ground collides with fruit only.  With the default filter the ground and the
         # gripper multibody (which never comes near it) cost 60 % of every step in Bullet 3.2.7
         # (measured in benchmarks/env_speed.py's history; cause inside Bullet not found).
         c.setCollisionFilterGroupMask(self.ground, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
         self.gripper = GripperBody(
             c, self.geometry, self.servo_spec, self.mount_spec, self.materials, _GRIPPER_PARK, *_NO_WORKSPACE,
-            self.visual,
+            self.gui,
         )
         for link in (2, *FINGER_LINKS, TRAPDOOR_LINK):
             c.setCollisionFilterGroupMask(self.gripper.uid, link, COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND)
-        if self.visual:  # bodies built at this episode's sizes and colours, scale 1 when placed
+        if self.gui:  # bodies built at this episode's sizes and colours, scale 1 when placed
             self._berry_pool = [(create_berry_body(c, k, b.shoulder_diameter, b.ripe, True), b.shoulder_diameter)
                                 for k, b in enumerate(scene.berries)]
             self._leaf_pool = [(create_leaf_body(c, k, self.materials, lf.size, True), lf.size)
@@ -761,7 +761,7 @@ class BerryWorld:
         if self.mirror is not None:
             self.mirror.sync(self.client, self.gripper.uid, self.gripper.num_links)
             return self.mirror.client
-        if self.visual:
+        if self.gui:
             return self.client
         raise ValueError("this world was built without pictures (visual=False)")
 
