@@ -94,6 +94,30 @@ def test_rl_zoo3_trains_from_the_shipped_hyperparameters(tmp_path):
     assert list(tmp_path.glob("ppo/*/*.zip"))
 
 
+def test_zoo_train_runs_rl_zoo3_with_polling_workers(tmp_path):
+    """``python -m agents.zoo_train`` is rl-zoo3's script; with ``--vec-env subproc`` its envs run in
+    PollingSubprocVecEnv (rl-zoo3's ``default_vec_env_cls`` hook), and a short run trains and saves."""
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    from agents.vec_env import PollingSubprocVecEnv
+    from agents.zoo_train import configure
+
+    try:
+        assert configure(["--algo", "ppo", "--vec-env", "subproc"]) is PollingSubprocVecEnv
+        assert ExperimentManager.default_vec_env_cls is PollingSubprocVecEnv
+        assert configure(["--vec-env=subproc"]) is PollingSubprocVecEnv
+        assert configure(["--algo", "ppo"]) is None and ExperimentManager.default_vec_env_cls is None
+        assert configure(["--vec-env", "dummy"]) is None
+    finally:
+        ExperimentManager.default_vec_env_cls = None
+    cmd = [sys.executable, "-m", "agents.zoo_train", "--algo", "ppo", "--env", "berry_env/PickIsolated-v0",
+           "--gym-packages", "berry_env", "-conf", str(ROOT / "configs" / "zoo" / "ppo.yml"), "-n", "512",
+           "--vec-env", "subproc", "--log-folder", str(tmp_path), "--eval-freq", "-1",
+           "-params", "n_envs:2", "n_steps:128", "batch_size:128", "n_epochs:1"]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=tmp_path)
+    assert list(tmp_path.glob("ppo/*/*.zip"))
+
+
 def test_bench_reduced_writes_table_and_plot(tmp_path):
     from agents.bench import run
 

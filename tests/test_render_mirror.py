@@ -41,6 +41,39 @@ def test_pictures_change_no_episode(env_id, make_env):
                 np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.skipif(not os.environ.get("DISPLAY"), reason="render_mode='human' needs a display "
+                    "(.ci/run gives the suite one with xvfb-run where it can install it)")
+@pytest.mark.parametrize("env_id", berry_env.ENV_IDS)
+def test_the_gui_changes_no_episode_and_builds_no_world_per_episode(env_id):
+    """render_mode="human": Bullet's GUI window shows the mirror (one GUI per process, so each env
+    is closed before the next); the physics is the pooled world of an env without pictures."""
+    import gymnasium as gym
+
+    plain = gym.make(env_id)
+    want = [_episode(plain, seed, render=False) for seed in (0, 1)]
+    plain.close()
+    env = gym.make(env_id, render_mode="human")
+    try:
+        world = env.unwrapped.world
+        for seed, episode in zip((0, 1), want):
+            got = _episode(env, seed, render=False)
+            assert len(got) == len(episode)
+            for a, b in zip(episode, got):
+                np.testing.assert_array_equal(a, b)
+        saved = world._saved_state
+        env.reset(seed=2)
+        assert world._saved_state == saved  # the physics world was reused, not built again
+        uid = world.gripper.uid
+        assert env.render() is None  # the window is the picture
+        # the window shows the physics: the mirror's gripper where the physics has it
+        mirror = world.mirror.client
+        joints = [s[0] for s in world.client.getJointStates(uid, range(world.gripper.num_links))]
+        shown = [s[0] for s in mirror.getJointStates(world.mirror.gripper_uid, range(world.gripper.num_links))]
+        np.testing.assert_allclose(shown, joints, atol=1e-12)
+    finally:
+        env.close()
+
+
 def test_the_mirror_shows_every_body_where_the_physics_has_it(make_env):
     env = make_env("berry_env/PickDense-v0", render_mode="rgb_array")
     env.reset(seed=3)

@@ -63,7 +63,6 @@ class HarvestEnv(BerryPickEnv):
             np.concatenate([base.low, [0.0, 0.0]]).astype(np.float32),
             np.concatenate([base.high, [2.0, 1.0]]).astype(np.float32), dtype=np.float32,
         )
-        self._base_space = base
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed=None, options=None):
@@ -166,9 +165,6 @@ class HarvestEnv(BerryPickEnv):
         remaining = (len(self.targets) - self.current) / max(len(self.targets), 1)
         obs[12] = min(self.world.sim_time / HARVEST_TIME_LIMIT_S, 1.0)
         return np.concatenate([obs, [min(fill, 2.0), remaining]]).astype(np.float32)
-
-    def _state_bounds(self):
-        return self._base_space.low, self._base_space.high
 
     def _harvest_info(self) -> dict:
         st = self.world.state

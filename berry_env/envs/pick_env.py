@@ -275,6 +275,8 @@ class BerryPickEnv(gym.Env, EzPickle):
                         -1, -1, -1, 0, -1, -1, -1, 0, 0], dtype=np.float32)
         high = np.ones(DEFAULT_OBS_SIZE, dtype=np.float32)
         state_space = spaces.Box(low, high, dtype=np.float32)
+        # the default observation's bounds, as float64 for the clip in every step
+        self._state_low, self._state_high = low.astype(np.float64), high.astype(np.float64)
         if obs_mode == "privileged":
             self.observation_space = spaces.Box(
                 np.concatenate([low, -np.ones(PRIVILEGED_EXTRA, np.float32)]),
@@ -416,17 +418,13 @@ class BerryPickEnv(gym.Env, EzPickle):
         state[8:11] = w.gripper.velocity / self.mount_spec.search_speed
         state[11] = 1.0 if self._cut_done else 0.0
         state[12] = w.sim_time / TIME_LIMIT_S
-        low, high = self._state_bounds()
-        state = np.clip(state, low, high).astype(np.float32)
+        # np.minimum(np.maximum(...)) is np.clip to the bit, at half its cost on 13 numbers
+        state = np.minimum(np.maximum(state, self._state_low), self._state_high).astype(np.float32)
         if self.obs_mode == "privileged":
             return np.concatenate([state, self._privileged()]).astype(np.float32)
         if self.obs_mode == "depth":
             return {"state": state, "depth": self._depth_image()}
         return state
-
-    def _state_bounds(self):
-        space = self.observation_space["state"] if isinstance(self.observation_space, spaces.Dict) else self.observation_space
-        return space.low[:DEFAULT_OBS_SIZE], space.high[:DEFAULT_OBS_SIZE]
 
     def _privileged(self) -> np.ndarray:
         w = self.world

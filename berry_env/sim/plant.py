@@ -187,24 +187,21 @@ def berry_body_mesh(diameter: float) -> tuple[np.ndarray, np.ndarray]:
     return verts + np.array([0.0, 0.0, _REFERENCE_COM_DEPTH * diameter / REFERENCE_DIAMETER]), tris
 
 
-def create_berry_body(client, k: int, diameter: float, ripe: bool, visual: bool) -> int:
+def create_berry_body(client, k: int, diameter: float) -> int:
     """A parked berry body (pool slot ``k``) of shoulder diameter ``diameter`` [m], with its own
     hull (Bullet scales a body's shape itself, so bodies must not share one), origin at the
-    centre of mass, axis -z."""
+    centre of mass, axis -z.  No visual shape: pictures show a mirror of it (``render_mirror.py``)."""
     c = client
-    verts, tris = berry_body_mesh(diameter)
+    verts, _ = berry_body_mesh(diameter)
     col = c.createCollisionShape(c.GEOM_MESH, vertices=verts.tolist())
-    vis = -1
-    if visual:
-        vis = c.createVisualShape(c.GEOM_MESH, vertices=verts.tolist(), indices=tris.tolist(),
-                                  rgbaColor=RIPE_COLOR if ripe else UNRIPE_COLOR)
-    uid = c.createMultiBody(1.0, col, vis, _park_position(k))
+    uid = c.createMultiBody(1.0, col, -1, _park_position(k))
     c.changeDynamics(uid, -1, collisionMargin=HULL_MARGIN)
     return uid
 
 
-def create_leaf_body(client, k: int, materials: MaterialSpec, size: float, visual: bool) -> int:
-    """A parked leaf body (pool slot ``k``): a plate ``size`` x 0.8 ``size`` x ``leaf_thickness`` [m]."""
+def create_leaf_body(client, k: int, materials: MaterialSpec, size: float) -> int:
+    """A parked leaf body (pool slot ``k``): a plate ``size`` x 0.8 ``size`` x ``leaf_thickness`` [m],
+    without a visual shape (as a berry body)."""
     c = client
     # a hull of the plate's 8 corners, not a box: Bullet rescales a box's dimensions with a
     # margin added and taken off again, so a box scaled and scaled back is not the box it was
@@ -212,11 +209,7 @@ def create_leaf_body(client, k: int, materials: MaterialSpec, size: float, visua
     half = np.array([size / 2.0 - HULL_MARGIN, 0.4 * size - HULL_MARGIN, materials.leaf_thickness / 2.0 - HULL_MARGIN])
     corners = [[sx * half[0], sy * half[1], sz * half[2]] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
     col = c.createCollisionShape(c.GEOM_MESH, vertices=corners)
-    vis = -1
-    if visual:
-        vis = c.createVisualShape(c.GEOM_BOX, halfExtents=[size / 2.0, 0.4 * size, materials.leaf_thickness / 2.0],
-                                  rgbaColor=LEAF_COLOR)
-    uid = c.createMultiBody(materials.leaf_mass, col, vis, _park_position(k, row=1))
+    uid = c.createMultiBody(materials.leaf_mass, col, -1, _park_position(k, row=1))
     c.changeDynamics(uid, -1, collisionMargin=HULL_MARGIN)
     return uid
 

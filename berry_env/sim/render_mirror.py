@@ -1,12 +1,12 @@
-"""A picture-only copy of the world, for envs that render or observe depth images.
+"""A picture-only copy of the world, for envs that render, observe depth images or show the GUI.
 
 PyBullet cannot rescale a visual shape (``unsupportedChangeScaling`` scales collision shapes
 only), so the physics world's pooled bodies, which are rescaled every episode, cannot carry
 their visuals.  And PyBullet 3.2.7 never frees a mesh shape, so building visual bodies at each
 episode's sizes leaks about 300 kB a PickDense reset (measured; ``README.md``).
 
-``RenderMirror`` keeps the pictures in a second Bullet client of its own, which is never
-stepped: the ground, the gutter, the punnet, a gripper, and visual-only bodies (no collision
+``RenderMirror`` keeps the pictures in a second Bullet client of its own (a DIRECT one, or for
+``render_mode="human"`` Bullet's GUI window), which is never stepped: the ground, the gutter, the punnet, a gripper, and visual-only bodies (no collision
 shape, no mass) for the berries and leaves.  A berry's visual is built at its diameter rounded
 to ``VISUAL_DIAMETER_STEP`` (a leaf's at its size rounded to ``VISUAL_LEAF_STEP``), once for
 each rounded size and colour, and reused by every later episode that needs that size; unused

@@ -38,7 +38,7 @@ from berry_env.sim.plant import (
     REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, create_leaf_body, leaf_bounding_radius,
     park, place_berry, place_leaf,
 )
-from berry_env.sim.render_mirror import GROUND_COLOR, GUTTER_COLOR, RenderMirror
+from berry_env.sim.render_mirror import RenderMirror
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 
@@ -222,20 +222,25 @@ class BerryWorld:
         self.materials = materials
         self.ir_spec = ir_spec
         self.led_filter = led_filter
-        # With the GUI, the physics bodies carry their visuals, built at each episode's sizes (the
-        # world is then rebuilt every episode).  Other worlds with pictures (render_mode="rgb_array",
-        # depth images) keep the pooled physics world of a world without, and take their pictures
-        # in a RenderMirror (render_mirror.py): the same episodes, and no memory growth per reset.
+        # The physics client never has pictures.  A world with pictures (render_mode="rgb_array",
+        # depth images) or with the GUI (render_mode="human") keeps the pooled physics world of a
+        # world without, and shows it in a RenderMirror (render_mirror.py) in a client of its own:
+        # a DIRECT one, or with ``gui`` Bullet's GUI window.  The same episodes either way, and no
+        # memory growth per reset.
         self.gui = gui
         if gui:
             _require_display()
-        self.client = _CachedBulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
-        if not self.gui:  # no pictures in this client: the renderer plugin only costs time per body built
-            self.client.unloadPlugin(self.client.loadPlugin("tinyRendererPlugin"))
+        self.client = _CachedBulletClient(connection_mode=pybullet.DIRECT)
+        # no pictures in this client: the renderer plugin only costs time per body built
+        self.client.unloadPlugin(self.client.loadPlugin("tinyRendererPlugin"))
         self.mirror: RenderMirror | None = None
-        if visual and not gui:
+        if visual or gui:
+            mirror_client = _CachedBulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+            if gui:  # the bare scene: no side panels, no shadows
+                mirror_client.configureDebugVisualizer(mirror_client.COV_ENABLE_GUI, 0)
+                mirror_client.configureDebugVisualizer(mirror_client.COV_ENABLE_SHADOWS, 0)
             self.mirror = RenderMirror(
-                _CachedBulletClient(connection_mode=pybullet.DIRECT), _GROUND_HALF, _GUTTER_HALF, _GUTTER_CENTRE,
+                mirror_client, _GROUND_HALF, _GUTTER_HALF, _GUTTER_CENTRE,
                 lambda c: GripperBody(c, geometry, servo, mount, materials, _GRIPPER_PARK, *_NO_WORKSPACE, True).uid,
                 materials,
             )
@@ -266,19 +271,15 @@ class BerryWorld:
         episodes before).  A world built for the same pools is reused: the bodies of the last
         episode are parked, Bullet's state is restored to the one saved right after building
         (``restoreState``: contact caches and solver warm starts included), and the scene's bodies
-        are scaled and placed.  A GUI world, whose bodies carry their visuals, is rebuilt every
-        episode instead, since visual shapes cannot be rescaled; the other worlds with pictures
-        keep theirs in ``self.mirror``.
+        are scaled and placed.  A world with pictures or the GUI shows them in ``self.mirror``.
         """
         c = self.client
         n_berries, n_leaves = len(scene.berries), len(scene.leaves)
         pools = (max(capacity[0], n_berries), max(capacity[1], n_leaves), bool(punnet))
-        if self.gui or pools != self._pools:
-            self._build(pools, scene)
+        if pools != self._pools:
+            self._build(pools)
         self._recycle()  # also after a build: a fresh world and a reused one must start alike
         self.scene = scene
-        if self.gui:
-            c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 0)
         self.berries = []
         for k, spec in enumerate(scene.berries):
             uid, built_scale = self._berry_pool[k]
@@ -320,11 +321,13 @@ class BerryWorld:
         )
         self.ambient.reset(rng)
         self._joints = self.gripper.joint_positions()
-        if self.gui:
-            c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 1)
+        if self.gui:  # the window looks at the target from the side, as the rgb_array render does
+            mc = self.mirror.client
+            mc.resetDebugVisualizerCamera(0.45, 35.0, -10.0, (detection.shoulder_centre - [0.0, 0.0, 0.03]).tolist())
+            self._show()
         return detection
 
-    def _build(self, pools: tuple[int, int, bool], scene: SceneSpec) -> None:
+    def _build(self, pools: tuple[int, int, bool]) -> None:
         """Build the world from scratch: ground, gutter, (punnet), gripper and the body pools,
         then save Bullet's state for ``_recycle``."""
         c = self.client
@@ -338,40 +341,29 @@ class BerryWorld:
             contactBreakingThreshold=self.sim.contact_breaking_threshold,
         )
         c.setGravity(0.0, 0.0, -GRAVITY)
-        if self.gui:
-            c.configureDebugVisualizer(c.COV_ENABLE_RENDERING, 0)
         # the ground as a box, not a plane: a plane's infinite bounding box would pair it with
         # every body in the broadphase (measured: 40 % of the step time); 0.2 m thick, so that a
         # 14 mm berry falling from the gutter (4.3 m/s, 36 mm per physics step) cannot pass through
         ground_half = _GROUND_HALF
-        ground_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=ground_half, rgbaColor=GROUND_COLOR) if self.gui else -1
-        self.ground = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=ground_half), ground_vis,
+        self.ground = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=ground_half), -1,
                                         [0, 0, -ground_half[2]])
-        half = _GUTTER_HALF
-        gutter_vis = c.createVisualShape(c.GEOM_BOX, halfExtents=half, rgbaColor=GUTTER_COLOR) if self.gui else -1
-        self.gutter = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=half), gutter_vis,
+        self.gutter = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=_GUTTER_HALF), -1,
                                         _GUTTER_CENTRE)
-        self.punnet = _create_punnet(c, collide=True, visual=self.gui) if punnet else None
+        self.punnet = _create_punnet(c, collide=True, visual=False) if punnet else None
         # The ground collides with fruit only.  With the default filter the ground and the
         # gripper multibody (which never comes near it) cost 60 % of every step in Bullet 3.2.7
         # (measured in benchmarks/env_speed.py's history; cause inside Bullet not found).
         c.setCollisionFilterGroupMask(self.ground, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
         self.gripper = GripperBody(
-            c, self.geometry, self.servo_spec, self.mount_spec, self.materials, _GRIPPER_PARK, *_NO_WORKSPACE,
-            self.gui,
+            c, self.geometry, self.servo_spec, self.mount_spec, self.materials, _GRIPPER_PARK, *_NO_WORKSPACE, False,
         )
         for link in (2, *FINGER_LINKS, TRAPDOOR_LINK):
             c.setCollisionFilterGroupMask(self.gripper.uid, link, COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND)
-        if self.gui:  # bodies built at this episode's sizes and colours, scale 1 when placed
-            self._berry_pool = [(create_berry_body(c, k, b.shoulder_diameter, b.ripe, True), b.shoulder_diameter)
-                                for k, b in enumerate(scene.berries)]
-            self._leaf_pool = [(create_leaf_body(c, k, self.materials, lf.size, True), lf.size)
-                               for k, lf in enumerate(scene.leaves)]
-        else:  # the reference bodies, scaled when placed
-            self._berry_pool = [(create_berry_body(c, k, REFERENCE_DIAMETER, True, False),
-                                 REFERENCE_DIAMETER) for k in range(n_berries)]
-            self._leaf_pool = [(create_leaf_body(c, k, self.materials, _LEAF_BUILD_SIZE, False), _LEAF_BUILD_SIZE)
-                               for k in range(n_leaves)]
+        # the reference bodies, scaled when placed
+        self._berry_pool = [(create_berry_body(c, k, REFERENCE_DIAMETER),
+                             REFERENCE_DIAMETER) for k in range(n_berries)]
+        self._leaf_pool = [(create_leaf_body(c, k, self.materials, _LEAF_BUILD_SIZE), _LEAF_BUILD_SIZE)
+                           for k in range(n_leaves)]
         self._filters = {uid: (BERRY_GROUP, COLLIDE_ALL) for uid, _ in self._berry_pool}
         self._filters.update({uid: (COLLIDE_LEAF, COLLIDE_ALL & ~COLLIDE_GROUND) for uid, _ in self._leaf_pool})
         for uid, (group, mask) in self._filters.items():
@@ -568,6 +560,8 @@ class BerryWorld:
             self._joints = gr.joint_positions()
             self._check_press()
             self._check_stems()
+            if self.gui:  # the window follows every 50 ms period (the cut sequence too)
+                self._show()
         self._check_released()
 
     def _enable_sleeping(self) -> None:
@@ -756,14 +750,15 @@ class BerryWorld:
 
     def image_client(self):
         """The Bullet client to take pictures in (``getCameraImage``), up to date: the mirror's,
-        synced with the physics now, or with the GUI the physics client itself; ValueError for a
-        world built without pictures."""
-        if self.mirror is not None:
-            self.mirror.sync(self.client, self.gripper.uid, self.gripper.num_links)
-            return self.mirror.client
-        if self.gui:
-            return self.client
-        raise ValueError("this world was built without pictures (visual=False)")
+        synced with the physics now; ValueError for a world built without pictures."""
+        if self.mirror is None:
+            raise ValueError("this world was built without pictures (visual=False, gui=False)")
+        self._show()
+        return self.mirror.client
+
+    def _show(self) -> None:
+        """Bring the mirror (the GUI window, or the pictures' client) up to date with the physics."""
+        self.mirror.sync(self.client, self.gripper.uid, self.gripper.num_links)
 
     def close(self) -> None:
         if not self.closed:
