@@ -344,9 +344,11 @@ class GripperBody:
     # ---------------------------------------------------------------- reading
     def joint_positions(self) -> np.ndarray:
         """Positions of all joints: the mount's as the gripper origin in the world [m],
-        then fingers, trapdoor and blades [rad]."""
+        then fingers, trapdoor and blades [rad].  Bullet's own joint positions are kept in
+        ``joint_q`` (a picture's gripper is set to them)."""
         states = self.client.getJointStates(self.uid, range(self._num_links))
-        q = np.array([s[0] for s in states])
+        self.joint_q = [s[0] for s in states]
+        q = np.array(self.joint_q)
         q[:3] += _MOUNT_ROOT_ARRAY
         return q
 

@@ -6,15 +6,16 @@ their visuals.  And PyBullet 3.2.7 never frees a mesh shape, so building visual 
 episode's sizes leaks about 300 kB a PickDense reset (measured; ``README.md``).
 
 ``RenderMirror`` keeps the pictures in a second Bullet client of its own (a DIRECT one, or for
-``render_mode="human"`` Bullet's GUI window), which is never stepped: the ground, the gutter, the punnet, a gripper, and visual-only bodies (no collision
-shape, no mass) for the berries and leaves.  A berry's visual is built at its diameter rounded
-to ``VISUAL_DIAMETER_STEP`` (a leaf's at its size rounded to ``VISUAL_LEAF_STEP``), once for
-each rounded size and colour, and reused by every later episode that needs that size; unused
-ones are made fully transparent, which Bullet's TinyRenderer skips (200 hidden berries cost
-0.01 ms a 48 x 48 image that way, 9.8 ms if only moved out of view: measured).  ``sync`` copies every pose and joint angle from the physics
-world before a picture is taken.  The physics world of an env with pictures is thus the same
-as one without (the same episodes), and the pictures' memory stops growing once the sizes an
-env meets have all been built.
+``render_mode="human"`` Bullet's GUI window), which is never stepped: the ground, the gutter,
+the punnet, a gripper, and visual-only bodies (no collision shape, no mass) for the berries and
+leaves.  A berry's visual is built at its diameter rounded to ``VISUAL_DIAMETER_STEP`` (a leaf's
+at its size rounded to ``VISUAL_LEAF_STEP``), once for each rounded size and colour, and reused
+by every later episode that needs that size; unused ones are made fully transparent, which
+Bullet's TinyRenderer skips (200 hidden berries cost 0.01 ms a 48 x 48 image that way, 9.8 ms
+if only moved out of view: measured).  ``sync`` copies every pose and joint angle from the
+physics world before a picture is taken (the joint angles as the world last read them).  The
+physics world of an env with pictures is thus the same as one without (the same episodes), and
+the pictures' memory stops growing once the sizes an env meets have all been built.
 """
 
 from __future__ import annotations
@@ -106,16 +107,16 @@ class RenderMirror:
         self._colours[uid] = list(LEAF_COLOR)
         return uid
 
-    def sync(self, physics, gripper_uid: int, num_joints: int) -> None:
-        """Copy the poses of the placed berries and leaves and the gripper's joint angles from the
-        Bullet client ``physics``."""
+    def sync(self, physics, gripper_q) -> None:
+        """Copy the poses of the placed berries and leaves from the Bullet client ``physics``, and
+        set the gripper's joints to ``gripper_q`` (its joint positions as Bullet last gave them)."""
         c = self.client
         get_pose = physics.getBasePositionAndOrientation
         for phys_uid, vis_uid in self._pairs:
             pos, orn = get_pose(phys_uid)
             c.resetBasePositionAndOrientation(vis_uid, pos, orn)
-        for j, state in enumerate(physics.getJointStates(gripper_uid, range(num_joints))):
-            c.resetJointState(self.gripper_uid, j, state[0])
+        for j, q in enumerate(gripper_q):
+            c.resetJointState(self.gripper_uid, j, q)
 
     def body_count(self) -> int:
         """Bodies in the mirror (they stop growing once every size met has been built)."""

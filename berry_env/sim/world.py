@@ -146,23 +146,22 @@ class EpisodeState:
         self.damage_cause = [""] * self.n
 
 
-def _create_punnet(c, collide: bool, visual: bool) -> int:
+def _create_punnet(c, visual: bool) -> int:
     """A static open tray at ``PUNNET_CENTRE`` (a compound of a floor and four walls) in client
-    ``c``: with its collision shape (colliding with fruit only) and/or its visual."""
+    ``c``: with ``visual`` the picture's body (its visual only), else the physics' (its collision
+    shape only, colliding with fruit only)."""
     (lx, ly, depth), t = PUNNET_SIZE, 0.003
     halfs = [[lx / 2, ly / 2, t / 2], [t / 2, ly / 2, depth / 2], [t / 2, ly / 2, depth / 2],
              [lx / 2, t / 2, depth / 2], [lx / 2, t / 2, depth / 2]]
     poss = [[0, 0, t / 2], [-lx / 2, 0, depth / 2], [lx / 2, 0, depth / 2], [0, -ly / 2, depth / 2],
             [0, ly / 2, depth / 2]]
-    col = c.createCollisionShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs,
-                                      collisionFramePositions=poss) if collide else -1
-    vis = -1
     if visual:
         vis = c.createVisualShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs, visualFramePositions=poss,
                                        rgbaColors=[[0.2, 0.4, 0.8, 1.0]] * 5)
-    uid = c.createMultiBody(0.0, col, vis, list(PUNNET_CENTRE))
-    if collide:
-        c.setCollisionFilterGroupMask(uid, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
+        return c.createMultiBody(0.0, -1, vis, list(PUNNET_CENTRE))
+    col = c.createCollisionShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs, collisionFramePositions=poss)
+    uid = c.createMultiBody(0.0, col, -1, list(PUNNET_CENTRE))
+    c.setCollisionFilterGroupMask(uid, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
     return uid
 
 
@@ -299,7 +298,7 @@ class BerryWorld:
         self.leaf_uids = {uid for uid, _ in self.leaves}
         if self.mirror is not None:
             if punnet:
-                self.mirror.add_punnet(lambda mc: _create_punnet(mc, collide=False, visual=True))
+                self.mirror.add_punnet(lambda mc: _create_punnet(mc, visual=True))
             self.mirror.place(self.berries, [(uid, spec) for (uid, _), spec in zip(self.leaves, scene.leaves)])
         self.state = EpisodeState(len(self.berries))
         self.sim_time = 0.0
@@ -349,7 +348,7 @@ class BerryWorld:
                                         [0, 0, -ground_half[2]])
         self.gutter = c.createMultiBody(0.0, c.createCollisionShape(c.GEOM_BOX, halfExtents=_GUTTER_HALF), -1,
                                         _GUTTER_CENTRE)
-        self.punnet = _create_punnet(c, collide=True, visual=False) if punnet else None
+        self.punnet = _create_punnet(c, visual=False) if punnet else None
         # The ground collides with fruit only.  With the default filter the ground and the
         # gripper multibody (which never comes near it) cost 60 % of every step in Bullet 3.2.7
         # (measured in benchmarks/env_speed.py's history; cause inside Bullet not found).
@@ -758,7 +757,7 @@ class BerryWorld:
 
     def _show(self) -> None:
         """Bring the mirror (the GUI window, or the pictures' client) up to date with the physics."""
-        self.mirror.sync(self.client, self.gripper.uid, self.gripper.num_links)
+        self.mirror.sync(self.client, self.gripper.joint_q)
 
     def close(self) -> None:
         if not self.closed:
