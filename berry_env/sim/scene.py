@@ -16,7 +16,7 @@ import numpy as np
 
 from berry_env.berry.shape import BerryShape
 from berry_env.sim.plant import BerrySpec, LeafSpec
-from berry_env.units import deg, mm
+from berry_env.units import MM_PER_M, deg, mm
 
 GUTTER_UNDERSIDE = 0.92
 """[m] height of the gutter's underside above the ground.  Ours: a table-top
@@ -88,102 +88,131 @@ _SPHERE_DEPTHS = np.array([_SHOULDER_DEPTH, _LOWER_DEPTH])  # below the calyx, p
 _SPHERE_RADII = np.array([0.5, _LOWER_RADIUS])  # per m of diameter
 
 
-def _tilted_axes(tilt: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
-    """(n, 3) fruit axes (calyx -> tip) inclined by ``tilt`` towards ``azimuth`` [rad] (as
-    ``_tilt_quaternion`` turns -z)."""
-    return np.column_stack([-np.sin(tilt) * np.cos(azimuth), -np.sin(tilt) * np.sin(azimuth), -np.cos(tilt)])
+def _distance(d: np.ndarray) -> np.ndarray:
+    """[m] lengths of the vectors with components ``d[0]``, ``d[1]``, ``d[2]``, summed (x² + y²) + z²
+    as ``np.linalg.norm(v, axis=-1)`` sums a last axis of three (so bit for bit the same), without
+    its slow reduction over tiny rows."""
+    sq = d * d
+    return np.sqrt((sq[0] + sq[1]) + sq[2])
 
 
 @dataclass
 class _Candidates:
-    """n candidate berries as arrays (SI): what the overlap tests and ``BerrySpec`` need."""
+    """n candidate berries as arrays (SI): what the overlap tests and ``BerrySpec`` need.
+
+    Each peduncle hangs straight down from (x, y, ``GUTTER_UNDERSIDE``) to the calyx at
+    ``calyx[:, i]`` = (x, y, z); the fruit axis (calyx -> tip) is inclined by ``tilt`` towards
+    ``tilt_azimuth`` [rad] (as ``_tilt_quaternion`` turns -z)."""
 
     diameter: np.ndarray
-    anchor: np.ndarray  # (n, 3)
+    calyx: np.ndarray  # (3, n)
     stem_length: np.ndarray
     stem_diameter: np.ndarray
     tilt: np.ndarray
     tilt_azimuth: np.ndarray
 
     def __post_init__(self) -> None:
-        # two spheres covering each fruit at its start pose: (n, 2, 3) centres and (n, 2) radii [m]
-        calyx = self.anchor.copy()
-        calyx[:, 2] -= self.stem_length
-        axis = _tilted_axes(self.tilt, self.tilt_azimuth)
-        d = self.diameter[:, None]
-        self.centres = calyx[:, None, :] + axis[:, None, :] * (d * _SPHERE_DEPTHS)[:, :, None]
-        self.radii = d * _SPHERE_RADII
+        n = len(self.diameter)
+        # two spheres covering each fruit at its start pose, sphere j of candidate i in column j n + i
+        # of rows x, y, z (the centre, at depth diameter * _SPHERE_DEPTHS below the calyx along the
+        # fruit axis), radius, top (z + radius) [m]
+        sin_tilt = np.sin(self.tilt)
+        up_axis = np.empty((3, n))  # minus the fruit axis
+        np.multiply(sin_tilt, np.cos(self.tilt_azimuth), out=up_axis[0])
+        np.multiply(sin_tilt, np.sin(self.tilt_azimuth), out=up_axis[1])
+        np.cos(self.tilt, out=up_axis[2])
+        spheres = np.empty((5, 2, n))
+        np.subtract(self.calyx[:, None], up_axis[:, None] * (_SPHERE_DEPTHS[:, None] * self.diameter), out=spheres[:3])
+        np.multiply(_SPHERE_RADII[:, None], self.diameter, out=spheres[3])
+        np.add(spheres[2], spheres[3], out=spheres[4])
+        self.spheres = spheres.reshape(5, 2 * n)
 
     def spec(self, i: int, ripe: bool) -> BerrySpec:
         return BerrySpec(
-            shoulder_diameter=float(self.diameter[i]), ripe=ripe, anchor=tuple(float(v) for v in self.anchor[i]),
+            shoulder_diameter=float(self.diameter[i]), ripe=ripe,
+            anchor=(float(self.calyx[0, i]), float(self.calyx[1, i]), GUTTER_UNDERSIDE),
             stem_length=float(self.stem_length[i]), stem_diameter=float(self.stem_diameter[i]),
             tilt=float(self.tilt[i]), tilt_azimuth=float(self.tilt_azimuth[i]),
         )
 
 
-def _candidates(rng, cfg, n: int, ripe: bool, x: np.ndarray, y: np.ndarray, calyx_z: np.ndarray | None) -> _Candidates:
-    """n candidate berries hanging from (x, y, truss); ``calyx_z`` None draws the stem length."""
-    d = _ripe_diameters(rng, cfg, n) if ripe else mm(_uniforms(rng, cfg["unripe_diameter_mm"], n))
-    stem_len = mm(_uniforms(rng, cfg["stem_length_mm"], n)) if calyx_z is None else GUTTER_UNDERSIDE - calyx_z
+def _candidates(rng, cfg, n: int, ripe: bool, calyx: np.ndarray, calyx_z: np.ndarray | None) -> _Candidates:
+    """n candidate berries hanging from (``calyx[0]``, ``calyx[1]``, truss) [m] with their calyx at
+    ``calyx_z`` (None: at a drawn stem length); ``calyx[2]`` is overwritten with the calyx height
+    the stem length gives."""
+    d = _ripe_diameters(rng, cfg, n) if ripe else _uniforms(rng, cfg["unripe_diameter_mm"], n) / MM_PER_M
+    stem_len = _uniforms(rng, cfg["stem_length_mm"], n) / MM_PER_M if calyx_z is None else GUTTER_UNDERSIDE - calyx_z
+    np.subtract(GUTTER_UNDERSIDE, stem_len, out=calyx[2])
     return _Candidates(
-        diameter=d, anchor=np.column_stack([x, y, np.full(n, GUTTER_UNDERSIDE)]), stem_length=stem_len,
-        stem_diameter=mm(_uniforms(rng, cfg["stem_diameter_mm"], n)),
+        diameter=d, calyx=calyx, stem_length=stem_len,
+        stem_diameter=_uniforms(rng, cfg["stem_diameter_mm"], n) / MM_PER_M,
         tilt=deg(_uniforms(rng, cfg["berry_tilt_deg"], n)), tilt_azimuth=rng.uniform(0.0, 2.0 * math.pi, n),
     )
 
 
 class _Occupancy:
-    """Bounding spheres and peduncles of the berries placed so far, for vectorised overlap tests."""
+    """Bounding spheres and peduncles of the (at most ``capacity``) berries placed so far, for
+    vectorised overlap tests: arrays allocated once and filled in order, berry b's two spheres
+    in columns 2 b and 2 b + 1, its peduncle in column b."""
 
-    def __init__(self) -> None:
-        self.centres = np.zeros((0, 3))
-        self.radii = np.zeros(0)
-        self.stems = np.zeros((0, 4))  # x, y, calyx z, radius + clearance
+    def __init__(self, capacity: int) -> None:
+        self.count = 0  # berries placed
+        self.spheres = np.empty((5, 2 * capacity))  # rows x, y, z, radius, top (z + radius) [m]
+        self.stems = np.empty((4, capacity))  # rows x, y, calyx z, radius + clearance [m]
 
     def add(self, cand: _Candidates, i: int) -> None:
-        self.centres = np.vstack([self.centres, cand.centres[i]])
-        self.radii = np.concatenate([self.radii, cand.radii[i]])
-        top = cand.anchor[i]
-        self.stems = np.vstack([self.stems, [top[0], top[1], top[2] - cand.stem_length[i],
-                                             cand.stem_diameter[i] + _CLEARANCE]])
+        b = self.count
+        self.spheres[:, 2 * b:2 * b + 2] = cand.spheres[:, i::len(cand.diameter)]
+        self.stems[:3, b] = cand.calyx[:, i]
+        self.stems[3, b] = cand.stem_diameter[i] + _CLEARANCE
+        self.count = b + 1
 
     def berries_fit(self, cand: _Candidates) -> np.ndarray:
         """Which candidates keep ``_CLEARANCE`` from every placed fruit and peduncle."""
-        c, r = cand.centres, cand.radii  # (n, 2, 3), (n, 2)
-        gap = np.linalg.norm(c[:, :, None, :] - self.centres[None, None], axis=-1)  # (n, 2, m)
-        hit = np.any(gap < r[:, :, None] + self.radii[None, None] + _CLEARANCE, axis=(1, 2))
-        # another berry's peduncle through this fruit
-        horiz = np.hypot(c[:, :, None, 0] - self.stems[None, None, :, 0], c[:, :, None, 1] - self.stems[None, None, :, 1])
-        hit |= np.any((c[:, :, None, 2] + r[:, :, None] > self.stems[None, None, :, 2])
-                      & (horiz < r[:, :, None] + self.stems[None, None, :, 3]), axis=(1, 2))
-        # this berry's peduncle through another fruit
-        top = cand.anchor
-        calyx_z = top[:, 2] - cand.stem_length
-        horiz = np.hypot(self.centres[None, :, 0] - top[:, None, 0], self.centres[None, :, 1] - top[:, None, 1])
-        hit |= np.any((self.centres[None, :, 2] + self.radii[None] > calyx_z[:, None])
-                      & (horiz < self.radii[None] + cand.stem_diameter[:, None] + _CLEARANCE), axis=1)
-        return ~hit
+        m, n = self.count, len(cand.diameter)
+        placed, stems, c = self.spheres[:, :2 * m, None], self.stems[:, :m, None], cand.spheres
+        # (placed sphere, candidate sphere) pairs: (2m, 2n)
+        hit = _distance(c[:3, None] - placed[:3]) < c[3] + placed[3] + _CLEARANCE
+        # another berry's peduncle through this fruit: (m, 2n)
+        d = c[:2, None] - stems[:2]
+        hit[:m] |= (c[4] > stems[2]) & (np.hypot(d[0], d[1]) < c[3] + stems[3])
+        # this berry's peduncle through another fruit: (2m, n), marked on the candidate's first sphere
+        d = placed[:2] - cand.calyx[:2, None]
+        hit[:, :n] |= (placed[4] > cand.calyx[2]) & (np.hypot(d[0], d[1]) < placed[3] + cand.stem_diameter + _CLEARANCE)
+        return ~hit.reshape(2 * m, 2, n).any(axis=(0, 1))
 
     def leaves_fit(self, centre: np.ndarray, size: np.ndarray, normal: np.ndarray) -> np.ndarray:
-        """Which candidate leaves (centres (n, 3), sizes (n,), unit normals (n, 3)) cross no fruit and no peduncle."""
-        half_diag = np.hypot(size / 2.0, 0.4 * size)
-        off = self.centres[None] - centre[:, None]  # (n, m, 3)
+        """Which candidate leaves (centres (3, n), sizes (n,), unit normals (n, 3)) cross no fruit and no peduncle."""
+        m = self.count
+        placed, stems = self.spheres[:, :2 * m], self.stems[:, :m]
+        half_diag = np.hypot(size / 2.0, 0.4 * size)[:, None]
+        off = np.subtract(placed[:3].T, centre.T[:, None], order="C")  # (n, 2m, 3)
         across = np.einsum("nmk,nk->nm", off, normal)
-        along = np.linalg.norm(off - across[..., None] * normal[:, None], axis=-1)
-        hit = np.any((np.abs(across) < self.radii[None] + _CLEARANCE) & (along < half_diag[:, None] + self.radii[None]),
-                     axis=1)
-        horiz = np.hypot(self.stems[None, :, 0] - centre[:, None, 0], self.stems[None, :, 1] - centre[:, None, 1])
-        hit |= np.any((self.stems[None, :, 2] < (centre[:, 2] + half_diag)[:, None]) & (horiz < half_diag[:, None]),
-                      axis=1)
-        return ~hit
+        off -= across[..., None] * normal[:, None]
+        along = _distance(off.transpose(2, 0, 1))
+        hit = (np.abs(across) < placed[3] + _CLEARANCE) & (along < half_diag + placed[3])
+        horiz = np.hypot(stems[0] - centre[0, :, None], stems[1] - centre[1, :, None])  # (n, m)
+        hit[:, :m] |= (stems[2] < centre[2, :, None] + half_diag) & (horiz < half_diag)
+        return ~hit.any(axis=1)
 
 
-def _leaf_normals(euler: np.ndarray) -> np.ndarray:
-    """(n, 3) plate normals (the rotated z axis) of roll-pitch-yaw angles ``euler`` (n, 3) [rad]."""
-    r, p, y = euler[:, 0], euler[:, 1], euler[:, 2]
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.column_stack([cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr])
+def _leaf_normals(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(n, 3) plate normals (the rotated z axis) of roll-pitch-yaw angles [rad]."""
+    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    normal = np.empty((len(roll), 3))
+    np.add(cy * sp * cr, sy * sr, out=normal[:, 0])
+    np.subtract(sy * sp * cr, cy * sr, out=normal[:, 1])
+    np.multiply(cp, cr, out=normal[:, 2])
+    return normal
+
+
+def _points_around(x0: float, dist: np.ndarray, ang: np.ndarray) -> np.ndarray:
+    """(3, n) points [m]: x, y at horizontal distance ``dist`` from (x0, 0) towards ``ang`` [rad]; z left
+    for the caller to fill."""
+    out = np.empty((3, len(dist)))
+    np.add(x0, dist * np.cos(ang), out=out[0])
+    np.multiply(dist, np.sin(ang), out=out[1])
+    return out
 
 
 def _sample_cluster(cfg: dict, rng: np.random.Generator, x0: float, occupied: _Occupancy):
@@ -191,45 +220,48 @@ def _sample_cluster(cfg: dict, rng: np.random.Generator, x0: float, occupied: _O
 
     Each neighbour and leaf is drawn by rejection, ``_CANDIDATES_PER_DRAW`` candidates at a time:
     the first that fits is taken; none fitting in ``_PLACEMENT_TRIES``, it is left out."""
-    target = _candidates(rng, cfg, 1, True, np.array([x0]), np.zeros(1), None)
+    target = _candidates(rng, cfg, 1, True, np.array([[x0], [0.0], [0.0]]), None)
     berries = [target.spec(0, True)]
     occupied.add(target, 0)
-    target_calyx_z = GUTTER_UNDERSIDE - target.stem_length[0]
+    target_calyx_z = target.calyx[2, 0]
     n_neighbours = int(rng.integers(cfg["neighbours"][0], cfg["neighbours"][1] + 1))
     min_stem = mm(cfg["stem_length_mm"][0]) * 0.5
     n = _CANDIDATES_PER_DRAW
     for _ in range(n_neighbours):
         ripe = bool(rng.random() >= cfg["unripe_fraction"])
         for _draw in range(_PLACEMENT_TRIES // n):
-            dist = mm(_uniforms(rng, cfg["neighbour_distance_mm"], n))
-            ang = rng.uniform(0.0, 2.0 * math.pi, n)
-            calyx_z = target_calyx_z + mm(_uniforms(rng, cfg["neighbour_height_mm"], n))
-            cand = _candidates(rng, cfg, n, ripe, x0 + dist * np.cos(ang), dist * np.sin(ang), calyx_z)
-            ok = (GUTTER_UNDERSIDE - calyx_z >= min_stem) & occupied.berries_fit(cand)
-            if ok.any():
-                i = int(np.argmax(ok))
+            dist = _uniforms(rng, cfg["neighbour_distance_mm"], n) / MM_PER_M
+            calyx = _points_around(x0, dist, rng.uniform(0.0, 2.0 * math.pi, n))
+            calyx_z = target_calyx_z + _uniforms(rng, cfg["neighbour_height_mm"], n) / MM_PER_M
+            cand = _candidates(rng, cfg, n, ripe, calyx, calyx_z)
+            ok = (cand.stem_length >= min_stem) & occupied.berries_fit(cand)
+            i = int(ok.argmax())  # the first that fits, if any
+            if ok[i]:
                 berries.append(cand.spec(i, ripe))
                 occupied.add(cand, i)
                 break
-    shoulder = target.centres[0, 0]
+    shoulder_z = target.spheres[2, 0]
     leaves: list[LeafSpec] = []
     n_leaves = int(rng.integers(cfg["leaves"][0], cfg["leaves"][1] + 1))
+    leaf_centres = np.empty((3, n_leaves))  # [m] rows x, y, z of the leaves placed so far, and their sizes
+    leaf_sizes = np.empty(n_leaves)
     for _ in range(n_leaves):
         for _draw in range(_PLACEMENT_TRIES // n):
-            dist = mm(_uniforms(rng, cfg["leaf_distance_mm"], n))
-            ang = rng.uniform(0.0, 2.0 * math.pi, n)
-            centre = np.column_stack([x0 + dist * np.cos(ang), dist * np.sin(ang),
-                                      shoulder[2] + mm(_uniforms(rng, cfg["leaf_height_mm"], n))])
-            size = mm(_uniforms(rng, cfg["leaf_size_mm"], n))
-            euler = np.column_stack([rng.uniform(-0.6, 0.6, n), rng.uniform(-0.6, 0.6, n),
-                                     rng.uniform(0, math.pi, n)])
-            ok = occupied.leaves_fit(centre, size, _leaf_normals(euler))
-            for o in leaves:
-                ok &= np.linalg.norm(centre - np.array(o.centre), axis=1) > 0.5 * (size + o.size)
-            if ok.any():
-                i = int(np.argmax(ok))
-                leaves.append(LeafSpec(centre=tuple(float(v) for v in centre[i]), size=float(size[i]),
-                                       euler=tuple(float(v) for v in euler[i])))
+            dist = _uniforms(rng, cfg["leaf_distance_mm"], n) / MM_PER_M
+            centre = _points_around(x0, dist, rng.uniform(0.0, 2.0 * math.pi, n))
+            np.add(shoulder_z, _uniforms(rng, cfg["leaf_height_mm"], n) / MM_PER_M, out=centre[2])
+            size = _uniforms(rng, cfg["leaf_size_mm"], n) / MM_PER_M
+            roll, pitch, yaw = rng.uniform(-0.6, 0.6, n), rng.uniform(-0.6, 0.6, n), rng.uniform(0, math.pi, n)
+            ok = occupied.leaves_fit(centre, size, _leaf_normals(roll, pitch, yaw))
+            placed = len(leaves)
+            if placed:  # apart from the leaves placed so far
+                gap = _distance(centre[:, :, None] - leaf_centres[:, None, :placed])  # (n, placed)
+                ok &= (gap > 0.5 * (size[:, None] + leaf_sizes[:placed])).all(axis=1)
+            i = int(ok.argmax())  # the first that fits, if any
+            if ok[i]:
+                leaf_centres[:, placed], leaf_sizes[placed] = centre[:, i], size[i]
+                leaves.append(LeafSpec(centre=tuple(float(v) for v in centre[:, i]), size=float(size[i]),
+                                       euler=(float(roll[i]), float(pitch[i]), float(yaw[i]))))
                 break
     return berries, leaves
 
@@ -243,7 +275,7 @@ def scene_capacity(cfg: dict) -> tuple[int, int]:
 def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
     """Draw one episode's scene from the validated scene config ``cfg``: ``clusters`` clusters
     along the row, ``cluster_spacing_mm`` apart, the first one's target at the world origin."""
-    occupied = _Occupancy()
+    occupied = _Occupancy(scene_capacity(cfg)[0])
     berries: list[BerrySpec] = []
     leaves: list[LeafSpec] = []
     heads: list[int] = []
