@@ -154,3 +154,11 @@ def test_berry_env_imports_without_pyyaml():
         "env = gym.make('berry_env/PickDense-v0'); env.reset(seed=0); env.close()\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+
+
+@pytest.mark.parametrize("value", [0.0, -0.2, 1.5, float("nan")])
+def test_an_impossible_contact_erp_is_an_error_naming_it(value):
+    from berry_env.sim.specs import SimSpec
+
+    with pytest.raises(ValueError, match="contact_erp"):
+        SimSpec(contact_erp=value)

@@ -532,9 +532,13 @@ def run_harvest_overfull(capacity: int = 2, seeds=SEEDS) -> Result:
             groups = probe.check_partition(settled=True)
             order = [i for i in st.container_order if st.in_container[i]]
             crushed = [i for i in range(len(w.berries)) if st.damage_cause[i] == "crushed in an overfull container"]
-            assert sorted(crushed) == sorted(order[capacity:]), (
+            # every berry beyond the capacity is damaged: crushed, unless it was damaged before it
+            # came in (a torn berry that fell in keeps its cause); none within the capacity is crushed
+            beyond = [int(i) for i in order[capacity:]]
+            assert set(crushed) <= set(beyond) and all(st.damaged[i] for i in beyond), (
                 f"{probe.context()} crushed {crushed}, but the container holds {order} in that order "
-                f"(capacity {capacity}): the ones beyond its capacity are {order[capacity:]}")
+                f"(capacity {capacity}): the ones beyond its capacity are {beyond}, damaged by "
+                f"{[st.damage_cause[i] for i in beyond]}")
             assert obs[DEFAULT_OBS_SIZE] == pytest.approx(min(len(order) / capacity, 2.0), abs=1e-6), (
                 f"{probe.context()} fill {obs[DEFAULT_OBS_SIZE]} with {len(order)} berries in the container")
             record = {"seed": seed, "targets": len(u.targets), "cut": int(st.cut.sum()), "crushed": len(crushed),
@@ -593,16 +597,7 @@ def test_stays_finite_in_the_world_and_the_counts_add_up(scenario):
         assert any(r["crushed"] > 0 for r in result.extra), f"the container never overfilled: {result.extra}"
 
 
-TWO_BERRIES_IN_THE_FINGERS = pytest.mark.xfail(strict=True, reason=(
-    "known limitation: in seed 3 a neighbour is swallowed with the target, and when the fingers close for the "
-    "cut the neighbour is squeezed between three fingers and the target; a finger then stays 10.8-12.4 mm inside "
-    "it for 4 periods (0.12 N of contact force: Bullet lets the spring-closed finger sink in rather than stop), "
-    "against the 10.5 mm bound"))
-
-
-@pytest.mark.parametrize("scenario", [
-    pytest.param(name, marks=TWO_BERRIES_IN_THE_FINGERS) if name == "full_speed_cut_inside PickCluster-v0" else name
-    for name in SCENARIOS])
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_holds_the_speed_and_penetration_bounds(scenario):
     """Every bound holds for every berry whose peduncle holds (see the next test for the others)."""
     try:

@@ -245,3 +245,27 @@ def test_the_peduncle_holds_under_its_force_limit_and_gives_above_it_without_tea
     lowest, last = push_up(2.5, 1)  # over it: the berry is lifted towards its truss, as a bending stem lets it
     assert lowest < -mm(10) and abs(last) < mm(2)
     assert world.berries[0].attached and not world.state.torn[0] and not world.state.damaged[0]
+
+
+def test_a_berry_that_falls_off_the_punnet_rim_is_counted_on_the_ground(make_env):
+    """A released berry that first meets the punnet's rim and then falls outside it onto the ground
+    is counted on the ground (it once stayed counted nowhere: landed, but neither in nor on anything)."""
+    from berry_env.sim.world import PUNNET_CENTRE, PUNNET_SIZE
+
+    env = make_env("berry_env/Harvest-v0")
+    env.reset(seed=0)
+    world, c = env.unwrapped.world, env.unwrapped.world.client
+    world.release_berry(0, mm(10))
+    uid = world.berries[0].uid
+    # onto the rim of the punnet's -x wall, moving outwards: it touches the rim, then falls off
+    rim = [PUNNET_CENTRE[0] - PUNNET_SIZE[0] / 2.0, PUNNET_CENTRE[1], PUNNET_CENTRE[2] + PUNNET_SIZE[2] + 0.04]
+    c.resetBasePositionAndOrientation(uid, rim, [0, 0, 0, 1])
+    c.resetBaseVelocity(uid, [-0.1, 0.0, 0.0], [0, 0, 0])
+    touched_punnet = False
+    for _ in range(40):
+        world.step(1)
+        touched_punnet |= bool(c.getContactPoints(bodyA=uid, bodyB=world.punnet))
+    st = world.state
+    assert touched_punnet
+    assert world.fruit_states()[2][0][2] < 0.05, "the berry did not fall off the rim to the ground"
+    assert st.on_ground[0] and not st.in_punnet[0] and st.damaged[0]

@@ -40,17 +40,31 @@ class SimSpec:
     """[-] Bullet's constraint-solver iterations.  Ours: Bullet's default of 50 costs
     more time for no change we could see in the berries' swing."""
 
-    contact_breaking_threshold: float = 0.02
+    contact_breaking_threshold: float = 0.002
     """[m] Bullet's ``contactBreakingThreshold``: every body's bounding box is grown by it
     before the broadphase pairs bodies, so pairs closer than this get contact points
-    before they touch.  Bullet's default, kept on purpose: at 2 mm (sized to our 14-45 mm
-    bodies) Bullet's step took 25 % less time in PickDense (482 against 635 us), but
-    fingers then sank 11.5-12.9 mm into hanging berries in ``tests/test_physics_fuzz.py``,
-    over its 10.5 mm bound (at 5 mm: 11.1-12.9 mm, at 10 mm: 12.8 mm), since a finger tip
-    moving 21 mm per physics step needs its contact found before it arrives."""
+    before they touch.  Ours: 2 mm, sized to our 14-45 mm bodies, against Bullet's 20 mm
+    default, at which nearly every berry, leaf and finger near the target is paired with
+    every other: Bullet's step takes 27-30 % less time in PickDense (three paired runs in
+    stop 12: 466, 412 and 351 against 642, 552 and 499 us per env step; benchmarks/README.md).
+    It needs ``contact_erp`` below: with Bullet's default ERP, fingers sank 11.5-12.9 mm into
+    hanging berries at 2 mm (``tests/test_physics_fuzz.py``, bound 10.5 mm)."""
+
+    contact_erp: float = 0.8
+    """[-] Bullet's ``contactERP``: the share of a contact's penetration the solver takes
+    out per physics step.  Ours, against Bullet's 0.2: at 0.2 a neighbour swallowed with the
+    target and squeezed between the closing fingers stayed 12.4 mm inside a finger for 0.2 s
+    at 0.12 N of contact force (the fingers close with 0.05 N m), over the fuzz test's 10.5 mm
+    bound.  At 0.8 (still with the 20 mm threshold) that finger was 2.8 mm inside, and with
+    the 2 mm threshold, over seeds 0-15 of every Pick scenario of
+    ``tests/test_physics_fuzz.py``, the deepest a gripper part went into a hanging berry was
+    6.1 mm (21.2 mm at 0.2 with the 20 mm threshold), with no berry faster than the speed
+    bounds (stop 12's measurements)."""
 
     def __post_init__(self) -> None:
-        _check_positive(self, ("timestep", "substeps", "solver_iterations", "contact_breaking_threshold"))
+        _check_positive(self, ("timestep", "substeps", "solver_iterations", "contact_breaking_threshold", "contact_erp"))
+        if self.contact_erp > 1.0:
+            raise ValueError(f"SimSpec.contact_erp must be at most 1 (a share of the penetration), got {self.contact_erp!r}")
 
     @property
     def control_period(self) -> float:

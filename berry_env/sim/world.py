@@ -338,6 +338,7 @@ class BerryWorld:
             numSolverIterations=self.sim.solver_iterations,
             deterministicOverlappingPairs=1,
             contactBreakingThreshold=self.sim.contact_breaking_threshold,
+            contactERP=self.sim.contact_erp,
         )
         c.setGravity(0.0, 0.0, -GRAVITY)
         # the ground as a box, not a plane: a plane's infinite bounding box would pair it with
@@ -629,6 +630,11 @@ class BerryWorld:
             if was_in and not st.in_container[i]:
                 st.release_height[i] = centre[2]  # a new fall starts (the trapdoor opened)
             st.in_punnet[i] = self.in_punnet(centre)
+            if st.landed[i] and not (st.on_ground[i] or st.in_punnet[i] or st.in_container[i]):
+                # it landed on the punnet's rim, or bounced out of the punnet: it may fall on,
+                # and is counted (and judged by its whole drop) where it lands next
+                if self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=self.ground):
+                    st.landed[i] = False
             if not st.landed[i] and not st.in_container[i]:
                 for surface in hard:
                     if self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=surface):
