@@ -135,9 +135,9 @@ def test_make_policy_rejects_unknown():
 
 
 def test_shipped_dense_policy_on_fixed_seeds():
-    """The shipped PickDense policy, on 10 fixed held-out seeds: 3 damage-free picks (measured when it
-    was shipped, the paper's controller 4 on the same seeds; the simulation is deterministic, so a
-    change here means the policy or the env changed)."""
+    """The shipped PickDense policy, on 10 fixed held-out seeds: at least 3 damage-free picks (3 when it
+    was shipped, the paper's controller 4 on the same seeds; 4 and 4 on the contacts of stop 12; the
+    simulation is deterministic, so a change here means the policy or the env changed)."""
     policy = ROOT / "agents" / "policies" / "ppo_dense_residual.zip"
     result = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1)
     assert sum(e["damage_free_success"] for e in result["episodes_detail"]) >= 3
