@@ -6,6 +6,7 @@ import pytest
 
 import berry_env  # noqa: F401
 from berry_env import config
+from berry_env.sim.specs import SimSpec
 from berry_env.units import mm
 
 
@@ -158,7 +159,5 @@ def test_berry_env_imports_without_pyyaml():
 
 @pytest.mark.parametrize("value", [0.0, -0.2, 1.5, float("nan")])
 def test_an_impossible_contact_erp_is_an_error_naming_it(value):
-    from berry_env.sim.specs import SimSpec
-
     with pytest.raises(ValueError, match="contact_erp"):
         SimSpec(contact_erp=value)

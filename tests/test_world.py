@@ -8,6 +8,7 @@ import pytest
 
 import berry_env  # noqa: F401
 from berry_env.oracle import OraclePolicy
+from berry_env.sim.world import PUNNET_CENTRE, PUNNET_SIZE
 from berry_env.units import mm
 
 
@@ -250,8 +251,6 @@ def test_the_peduncle_holds_under_its_force_limit_and_gives_above_it_without_tea
 def test_a_berry_that_falls_off_the_punnet_rim_is_counted_on_the_ground(make_env):
     """A released berry that first meets the punnet's rim and then falls outside it onto the ground
     is counted on the ground (it once stayed counted nowhere: landed, but neither in nor on anything)."""
-    from berry_env.sim.world import PUNNET_CENTRE, PUNNET_SIZE
-
     env = make_env("berry_env/Harvest-v0")
     env.reset(seed=0)
     world, c = env.unwrapped.world, env.unwrapped.world.client

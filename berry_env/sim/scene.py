@@ -64,6 +64,12 @@ def _uniforms(rng: np.random.Generator, pair, n: int) -> np.ndarray:
     return rng.uniform(pair[0], pair[1], n) if pair[1] > pair[0] else np.full(n, float(pair[0]))
 
 
+def _uniforms_mm(rng: np.random.Generator, pair_mm, n: int) -> np.ndarray:
+    """[m] n uniform draws from the range ``pair_mm`` [mm] (as ``mm(_uniforms(...))``, without its
+    checks: these run for every candidate of every draw)."""
+    return _uniforms(rng, pair_mm, n) / MM_PER_M
+
+
 def _ripe_diameters(rng: np.random.Generator, cfg: dict, n: int) -> np.ndarray:
     """[m] n ripe shoulder diameters: normal(mean, std) truncated to the range, by rejection
     (acceptance > 90 % for the shipped values; the clipped mean after 1000 rounds)."""
@@ -140,12 +146,12 @@ def _candidates(rng, cfg, n: int, ripe: bool, calyx: np.ndarray, calyx_z: np.nda
     """n candidate berries hanging from (``calyx[0]``, ``calyx[1]``, truss) [m] with their calyx at
     ``calyx_z`` (None: at a drawn stem length); ``calyx[2]`` is overwritten with the calyx height
     the stem length gives."""
-    d = _ripe_diameters(rng, cfg, n) if ripe else _uniforms(rng, cfg["unripe_diameter_mm"], n) / MM_PER_M
-    stem_len = _uniforms(rng, cfg["stem_length_mm"], n) / MM_PER_M if calyx_z is None else GUTTER_UNDERSIDE - calyx_z
+    d = _ripe_diameters(rng, cfg, n) if ripe else _uniforms_mm(rng, cfg["unripe_diameter_mm"], n)
+    stem_len = _uniforms_mm(rng, cfg["stem_length_mm"], n) if calyx_z is None else GUTTER_UNDERSIDE - calyx_z
     np.subtract(GUTTER_UNDERSIDE, stem_len, out=calyx[2])
     return _Candidates(
         diameter=d, calyx=calyx, stem_length=stem_len,
-        stem_diameter=_uniforms(rng, cfg["stem_diameter_mm"], n) / MM_PER_M,
+        stem_diameter=_uniforms_mm(rng, cfg["stem_diameter_mm"], n),
         tilt=deg(_uniforms(rng, cfg["berry_tilt_deg"], n)), tilt_azimuth=rng.uniform(0.0, 2.0 * math.pi, n),
     )
 
@@ -230,9 +236,9 @@ def _sample_cluster(cfg: dict, rng: np.random.Generator, x0: float, occupied: _O
     for _ in range(n_neighbours):
         ripe = bool(rng.random() >= cfg["unripe_fraction"])
         for _draw in range(_PLACEMENT_TRIES // n):
-            dist = _uniforms(rng, cfg["neighbour_distance_mm"], n) / MM_PER_M
+            dist = _uniforms_mm(rng, cfg["neighbour_distance_mm"], n)
             calyx = _points_around(x0, dist, rng.uniform(0.0, 2.0 * math.pi, n))
-            calyx_z = target_calyx_z + _uniforms(rng, cfg["neighbour_height_mm"], n) / MM_PER_M
+            calyx_z = target_calyx_z + _uniforms_mm(rng, cfg["neighbour_height_mm"], n)
             cand = _candidates(rng, cfg, n, ripe, calyx, calyx_z)
             ok = (cand.stem_length >= min_stem) & occupied.berries_fit(cand)
             i = int(ok.argmax())  # the first that fits, if any
@@ -247,10 +253,10 @@ def _sample_cluster(cfg: dict, rng: np.random.Generator, x0: float, occupied: _O
     leaf_sizes = np.empty(n_leaves)
     for _ in range(n_leaves):
         for _draw in range(_PLACEMENT_TRIES // n):
-            dist = _uniforms(rng, cfg["leaf_distance_mm"], n) / MM_PER_M
+            dist = _uniforms_mm(rng, cfg["leaf_distance_mm"], n)
             centre = _points_around(x0, dist, rng.uniform(0.0, 2.0 * math.pi, n))
-            np.add(shoulder_z, _uniforms(rng, cfg["leaf_height_mm"], n) / MM_PER_M, out=centre[2])
-            size = _uniforms(rng, cfg["leaf_size_mm"], n) / MM_PER_M
+            np.add(shoulder_z, _uniforms_mm(rng, cfg["leaf_height_mm"], n), out=centre[2])
+            size = _uniforms_mm(rng, cfg["leaf_size_mm"], n)
             roll, pitch, yaw = rng.uniform(-0.6, 0.6, n), rng.uniform(-0.6, 0.6, n), rng.uniform(0, math.pi, n)
             ok = occupied.leaves_fit(centre, size, _leaf_normals(roll, pitch, yaw))
             placed = len(leaves)
