@@ -45,8 +45,8 @@ class SimSpec:
     before the broadphase pairs bodies, so pairs closer than this get contact points
     before they touch.  Ours: 2 mm, sized to our 14-45 mm bodies, against Bullet's 20 mm
     default, at which nearly every berry, leaf and finger near the target is paired with
-    every other: Bullet's step takes 27-30 % less time in PickDense (three paired runs in
-    stop 12: 466, 412 and 351 against 642, 552 and 499 us per env step; benchmarks/README.md).
+    every other: Bullet's step takes 25-45 % less time in PickDense (six paired runs in stop
+    12, e.g. 347, 366 and 345 against 627, 528 and 508 us per env step; benchmarks/README.md).
     It needs ``contact_erp`` below: with Bullet's default ERP, fingers sank 11.5-12.9 mm into
     hanging berries at 2 mm (``tests/test_physics_fuzz.py``, bound 10.5 mm)."""
 
