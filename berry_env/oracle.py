@@ -1,11 +1,16 @@
 """A scripted policy that reads privileged simulator state: an upper reference, not a baseline.
 
-``OraclePolicy`` knows the true calyx position of the target (which no sensor on
-the device gives), opens the fingers to the true shoulder diameter plus a margin,
-moves so the cutting position is ``stem_length`` above the calyx, and cuts once
-there.  It shows what the mechanism can do when perception is perfect; the
-paper's controller, which uses only the device's sensors, is in ``baselines/``.
-It follows SB3's ``predict`` interface.
+``OraclePolicy`` knows the true pose of the target and of its peduncle (which no
+sensor on the device gives).  It opens the fingers to the true shoulder diameter
+plus a small margin, moves so the blades' cutting position sits on the peduncle
+``stem_length`` above the calyx, closes the fingers there (they push the berry
+a few millimetres as they close), keeps following the peduncle until it is back
+within the paper's 1.5 mm, and only then sends the cut.  It shows what the
+mechanism can do when perception is perfect; the paper's controller, which uses
+only the device's sensors, is in ``baselines/``.  It follows SB3's ``predict``
+interface and keeps one flag per episode (whether it is closing), cleared when the env's
+world holds a new scene (and by ``episode_start`` or ``reset()``), so callers that never say an
+episode started still get a fresh one.
 """
 
 from __future__ import annotations
@@ -15,31 +20,61 @@ import numpy as np
 from berry_env.gripper.kinematics import servo_angle_for_opening
 from berry_env.units import mm
 
-_GAIN = 200.0  # [1/s] position error -> velocity, in units of the action scale
+_GAIN = 50.0
+"""[1/s] position error -> mount velocity (full speed, 0.1 m/s, from 20 mm off).  Ours: with 200 /s
+(full speed until 5 mm off, the oracle before) the fingers rose into the cluster at full speed,
+tore peduncles and set berries swinging; 50 /s gave 73 damage-free picks of 100 against 68 (PickDense,
+seeds 4,000,000+, stop 13), checked on other seeds in the README."""
 _TOLERANCE = mm(1.5)  # [m] the paper's alignment threshold, used here in 3-D
+_SETTLED_SPEED = 0.01  # [m/s] the mount counts as at rest below this speed (ours)
+_CLOSED = 0.01  # [rad] the servo counts as closed below this angle (ours: 0.6 deg, a servo step)
+DEFAULT_MARGIN = mm(2.0)
+"""[m] opening beyond the true shoulder radius.  Ours: over 100 PickDense episodes (seeds
+4,000,000+, stop 13, at a gain of 200 /s) margins of 0, 2, 4 and 8 mm gave 56, 68, 65 and 52
+damage-free picks: a wider mouth swallows neighbours, one with no margin pushes the target away."""
 
 
 class OraclePolicy:
     """Scripted picking with privileged state; ``env`` is the (wrapped) env it acts in."""
 
-    def __init__(self, env, stem_length: float = mm(10.0), margin: float = mm(8.0)) -> None:
+    def __init__(self, env, stem_length: float = mm(10.0), margin: float = DEFAULT_MARGIN) -> None:
         self.env = env
         self.stem_length = stem_length
         self.margin = margin
+        self._closing = False
+        self._scene = None  # the world's scene the flag belongs to
+
+    def reset(self, index: int = 0) -> None:
+        """Start a new episode (the evaluator's hook; ``episode_start`` does the same)."""
+        self._closing = False
+
+    def cut_aim(self) -> np.ndarray:
+        """[m] where the gripper origin must be for the cutting plane to cross the target's
+        peduncle ``stem_length`` above its calyx, on the peduncle (which leans as the berry swings)."""
+        w = self.env.unwrapped.world
+        calyx, _ = w.fruit_pose(0)
+        stem_top = w._stem_top(0)
+        plane_z = calyx[2] + self.stem_length
+        f = (plane_z - calyx[2]) / (stem_top[2] - calyx[2])
+        crossing = calyx + f * (stem_top - calyx)
+        return np.array([crossing[0], crossing[1], plane_z - w.geometry.cut_height])
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
+        if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
+            self._closing = False
         w = self.env.unwrapped.world
+        if w.scene is not self._scene:  # a reset since the last call
+            self._scene, self._closing = w.scene, False
         g = w.geometry
         spec = w.berries[0].spec
         opening = min(spec.shoulder_diameter / 2.0 + self.margin, g.max_opening_radius)
         servo = servo_angle_for_opening(opening, g) / g.max_servo_angle * 2.0 - 1.0
-        calyx, _ = w.fruit_pose(0)
-        want = calyx + np.array([0.0, 0.0, self.stem_length - g.cut_height])
-        err = want - w.mount_position()
+        err = self.cut_aim() - w.mount_position()
         scale = w.mount_spec.search_speed
         action = np.zeros(5, dtype=np.float32)
         action[:3] = np.clip(err * _GAIN * 0.1 / scale, -1.0, 1.0)
-        action[3] = servo
-        settled = np.linalg.norm(w.gripper.velocity) < 0.01
-        action[4] = 1.0 if (np.linalg.norm(err) < _TOLERANCE and settled) else -1.0
+        aligned = np.linalg.norm(err) < _TOLERANCE and np.linalg.norm(w.gripper.velocity) < _SETTLED_SPEED
+        self._closing = self._closing or aligned
+        action[3] = -1.0 if self._closing else servo
+        action[4] = 1.0 if (self._closing and aligned and w.servo_angle < _CLOSED) else -1.0
         return action, state

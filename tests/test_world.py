@@ -32,6 +32,37 @@ def test_oracle_picks_isolated_berries_with_the_wanted_stem(make_env):
     assert np.mean(stems) == pytest.approx(10.0, abs=1.5)
 
 
+def test_one_oracle_serves_episodes_one_after_another(make_env):
+    """The oracle's per-episode flag (closing) starts afresh with every reset, also for a caller
+    that never passes ``episode_start`` (``berry demo`` reuses one policy for ten episodes)."""
+    env = make_env("berry_env/PickIsolated-v0")
+    policy = OraclePolicy(env)
+    for seed in range(3):
+        env.reset(seed=seed)
+        for _ in range(300):
+            action, _ = policy.predict(None)
+            _, _, term, trunc, info = env.step(action)
+            if term or trunc:
+                break
+        assert info["is_success"], (seed, info)
+
+
+def test_the_oracle_closes_the_fingers_before_it_cuts(make_env):
+    env = make_env("berry_env/PickIsolated-v0")
+    env.reset(seed=0)
+    policy = OraclePolicy(env)
+    world = env.unwrapped.world
+    for _ in range(300):
+        action, _ = policy.predict(None)
+        if action[4] > 0.5:
+            break
+        env.step(action)
+    assert action[4] > 0.5 and action[3] == -1.0
+    assert world.servo_angle < 0.01  # the fingers are already closed when the cut is sent
+    # and the cutting position is on the target's peduncle, within the paper's 1.5 mm
+    assert np.linalg.norm(policy.cut_aim() - world.mount_position()) < mm(1.5)
+
+
 def test_stem_length_follows_the_request(make_env):
     env = make_env("berry_env/PickIsolated-v0", berry_tilt_deg=[0, 0])
     info = run_oracle(env, 1, stem_length=mm(20))
