@@ -1,14 +1,16 @@
 """A scripted policy that reads privileged simulator state: an upper reference, not a baseline.
 
 ``OraclePolicy`` knows the true pose of the target and of its peduncle (which no
-sensor on the device gives).  It opens the fingers to the true shoulder diameter
-plus a small margin, moves so the blades' cutting position sits on the peduncle
-``stem_length`` above the calyx, closes the fingers there (they push the berry
-a few millimetres as they close), keeps following the peduncle until it is back
+sensor on the device gives).  It rises with the fingers closed (a narrow cone
+that slips between the berries) until their tips are ``TIP_GAP`` below the
+target's tip, opens them there to the true shoulder diameter plus a small
+margin, rises so the blades' cutting position sits on the peduncle
+``stem_length`` above the calyx, closes the fingers (they push the berry a few
+millimetres as they close), keeps following the peduncle until it is back
 within the paper's 1.5 mm, and only then sends the cut.  It shows what the
 mechanism can do when perception is perfect; the paper's controller, which uses
 only the device's sensors, is in ``baselines/``.  It follows SB3's ``predict``
-interface and keeps one flag per episode (whether it is closing), cleared when the env's
+interface and keeps two flags per episode (opened, closing), cleared when the env's
 world holds a new scene (and by ``episode_start`` or ``reset()``), so callers that never say an
 episode started still get a fresh one.
 """
@@ -32,6 +34,12 @@ DEFAULT_MARGIN = mm(2.0)
 """[m] opening beyond the true shoulder radius.  Ours: over 100 PickDense episodes (seeds
 4,000,000+, stop 13, at a gain of 200 /s) margins of 0, 2, 4 and 8 mm gave 56, 68, 65 and 52
 damage-free picks: a wider mouth swallows neighbours, one with no margin pushes the target away."""
+TIP_GAP = mm(5.0)
+"""[m] how far below the target's tip the closed finger tips stop while the fingers open.  Ours:
+opening there instead of at the start, 40-60 mm below, the fingers part the cluster right under the
+target instead of sweeping its neighbours up: 83 damage-free picks of 100 against 73 (PickDense, seeds
+4,000,000+, stop 13; gaps of 2, 10 and 20 mm gave 76, 74 and 75); checked on other seeds in the README."""
+_AT_HOLD = mm(3.0)  # [m] the closed tips count as at their stop within this distance (ours)
 
 
 class OraclePolicy:
@@ -41,12 +49,13 @@ class OraclePolicy:
         self.env = env
         self.stem_length = stem_length
         self.margin = margin
+        self._opened = False
         self._closing = False
-        self._scene = None  # the world's scene the flag belongs to
+        self._scene = None  # the world's scene the flags belong to
 
     def reset(self, index: int = 0) -> None:
         """Start a new episode (the evaluator's hook; ``episode_start`` does the same)."""
-        self._closing = False
+        self._opened = self._closing = False
 
     def cut_aim(self) -> np.ndarray:
         """[m] where the gripper origin must be for the cutting plane to cross the target's
@@ -60,21 +69,35 @@ class OraclePolicy:
         return np.array([crossing[0], crossing[1], plane_z - w.geometry.cut_height])
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
-        if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
-            self._closing = False
         w = self.env.unwrapped.world
-        if w.scene is not self._scene:  # a reset since the last call
-            self._scene, self._closing = w.scene, False
+        if w.scene is not self._scene or (episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0])):
+            self._scene = w.scene  # a reset since the last call
+            self._opened = self._closing = False
         g = w.geometry
         spec = w.berries[0].spec
         opening = min(spec.shoulder_diameter / 2.0 + self.margin, g.max_opening_radius)
-        servo = servo_angle_for_opening(opening, g) / g.max_servo_angle * 2.0 - 1.0
-        err = self.cut_aim() - w.mount_position()
-        scale = w.mount_spec.search_speed
+        phi_open = servo_angle_for_opening(opening, g)
+        servo = phi_open / g.max_servo_angle * 2.0 - 1.0
+        aim = self.cut_aim()
         action = np.zeros(5, dtype=np.float32)
-        action[:3] = np.clip(err * _GAIN * 0.1 / scale, -1.0, 1.0)
+        if not self._opened:  # closed tips up to TIP_GAP below the target's tip, then open there
+            calyx, _ = w.fruit_pose(0)
+            stop = np.array([aim[0], aim[1], calyx[2] - spec.shape.length - TIP_GAP - g.closed_tip_height])
+            err = stop - w.mount_position()
+            action[:3] = self._velocity_command(err)
+            there = np.linalg.norm(err) < _AT_HOLD
+            action[3] = servo if there else -1.0
+            action[4] = -1.0
+            self._opened = there and w.servo_angle > phi_open - _CLOSED
+            return action, state
+        err = aim - w.mount_position()
+        action[:3] = self._velocity_command(err)
         aligned = np.linalg.norm(err) < _TOLERANCE and np.linalg.norm(w.gripper.velocity) < _SETTLED_SPEED
         self._closing = self._closing or aligned
         action[3] = -1.0 if self._closing else servo
         action[4] = 1.0 if (self._closing and aligned and w.servo_angle < _CLOSED) else -1.0
         return action, state
+
+    def _velocity_command(self, err: np.ndarray) -> np.ndarray:
+        """The mount's velocity action for a position error ``err`` [m] (P control, saturating)."""
+        return np.clip(err * _GAIN * 0.1 / self.env.unwrapped.world.mount_spec.search_speed, -1.0, 1.0)
