@@ -5,7 +5,7 @@ sensor on the device gives).  It rises with the fingers closed (a narrow cone
 that slips between the berries) until their tips are ``TIP_GAP`` below the
 target's tip, opens them there to the true shoulder diameter plus a small
 margin, rises so the blades' cutting position sits on the peduncle
-``stem_length`` above the calyx, closes the fingers (they push the berry a few
+``stem_length`` from the calyx, along the peduncle, closes the fingers (they push the berry a few
 millimetres as they close), keeps following the peduncle until it is back
 within the paper's 1.5 mm, and only then sends the cut.  It shows what the
 mechanism can do when perception is perfect; the paper's controller, which uses
@@ -58,15 +58,13 @@ class OraclePolicy:
         self._opened = self._closing = False
 
     def cut_aim(self) -> np.ndarray:
-        """[m] where the gripper origin must be for the cutting plane to cross the target's
-        peduncle ``stem_length`` above its calyx, on the peduncle (which leans as the berry swings)."""
+        """[m] where the gripper origin must be for the cutting plane to cut the target's peduncle
+        ``stem_length`` from its calyx, along the peduncle (which leans as the berry swings)."""
         w = self.env.unwrapped.world
         calyx, _ = w.fruit_pose(0)
-        stem_top = w._stem_top(0)
-        plane_z = calyx[2] + self.stem_length
-        f = (plane_z - calyx[2]) / (stem_top[2] - calyx[2])
-        crossing = calyx + f * (stem_top - calyx)
-        return np.array([crossing[0], crossing[1], plane_z - w.geometry.cut_height])
+        stem = w._stem_top(0) - calyx
+        point = calyx + stem * (self.stem_length / np.linalg.norm(stem))
+        return point - np.array([0.0, 0.0, w.geometry.cut_height])
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
         w = self.env.unwrapped.world
