@@ -26,19 +26,21 @@ _GAIN = 50.0
 """[1/s] position error -> mount velocity (full speed, 0.1 m/s, from 20 mm off).  Ours: with 200 /s
 (full speed until 5 mm off, the oracle before) the fingers rose into the cluster at full speed,
 tore peduncles and set berries swinging; 50 /s gave 73 damage-free picks of 100 against 68 (PickDense,
-seeds 4,000,000+, stop 13), checked on other seeds in the README."""
+seeds 4,000,000+, stop 13, with the margin and aim of ``DEFAULT_MARGIN``'s runs)."""
 _TOLERANCE = mm(1.5)  # [m] the paper's alignment threshold, used here in 3-D
 _SETTLED_SPEED = 0.01  # [m/s] the mount counts as at rest below this speed (ours)
 _CLOSED = 0.01  # [rad] the servo counts as closed below this angle (ours: 0.6 deg, a servo step)
 DEFAULT_MARGIN = mm(2.0)
 """[m] opening beyond the true shoulder radius.  Ours: over 100 PickDense episodes (seeds
-4,000,000+, stop 13, at a gain of 200 /s) margins of 0, 2, 4 and 8 mm gave 56, 68, 65 and 52
+4,000,000+, stop 13, the oracle then without its closed rise, at a gain of 200 /s and aiming where the
+peduncle crosses the plane 10 mm above the calyx) margins of 0, 2, 4 and 8 mm gave 56, 68, 65 and 52
 damage-free picks: a wider mouth swallows neighbours, one with no margin pushes the target away."""
 TIP_GAP = mm(5.0)
 """[m] how far below the target's tip the closed finger tips stop while the fingers open.  Ours:
 opening there instead of at the start, 40-60 mm below, the fingers part the cluster right under the
-target instead of sweeping its neighbours up: 83 damage-free picks of 100 against 73 (PickDense, seeds
-4,000,000+, stop 13; gaps of 2, 10 and 20 mm gave 76, 74 and 75); checked on other seeds in the README."""
+target instead of sweeping its neighbours up: 85 damage-free picks of 100 against 74 without the
+closed rise (PickDense, seeds 4,000,000+, stop 13's final oracle; gaps of 2, 10 and 20 mm gave 73, 74
+and 77); checked on other seeds in the README."""
 _AT_HOLD = mm(3.0)  # [m] the closed tips count as at their stop within this distance (ours)
 
 
