@@ -4,15 +4,15 @@
 sensor on the device gives).  It rises with the fingers closed (a narrow cone
 that slips between the berries) until their tips are ``TIP_GAP`` below the
 target's tip, opens them there to the true shoulder diameter plus a small
-margin, rises so the blades' cutting position sits on the peduncle
-``stem_length`` from the calyx, along the peduncle, closes the fingers (they push the berry a few
+margin, rises until the blades' cutting position sits on the peduncle
+``stem_length`` from the calyx, closes the fingers (they push the berry a few
 millimetres as they close), keeps following the peduncle until it is back
 within the paper's 1.5 mm, and only then sends the cut.  It shows what the
 mechanism can do when perception is perfect; the paper's controller, which uses
 only the device's sensors, is in ``baselines/``.  It follows SB3's ``predict``
-interface and keeps two flags per episode (opened, closing), cleared when the env's
-world holds a new scene (and by ``episode_start`` or ``reset()``), so callers that never say an
-episode started still get a fresh one.
+interface and keeps two flags per episode (opened, closing), cleared when the
+env's world holds a new scene (and by ``episode_start`` or ``reset()``), so
+callers that never say an episode started still get a fresh one.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ class OraclePolicy:
         ``stem_length`` from its calyx, along the peduncle (which leans as the berry swings)."""
         w = self.env.unwrapped.world
         calyx, _ = w.fruit_pose(0)
-        stem = w._stem_top(0) - calyx
+        stem = w.stem_top(0) - calyx
         point = calyx + stem * (self.stem_length / np.linalg.norm(stem))
         return point - np.array([0.0, 0.0, w.geometry.cut_height])
 
@@ -72,7 +72,7 @@ class OraclePolicy:
         w = self.env.unwrapped.world
         if w.scene is not self._scene or (episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0])):
             self._scene = w.scene  # a reset since the last call
-            self._opened = self._closing = False
+            self.reset()
         g = w.geometry
         spec = w.berries[0].spec
         opening = min(spec.shoulder_diameter / 2.0 + self.margin, g.max_opening_radius)

@@ -526,6 +526,12 @@ class BerryWorld:
         calyx, axis, _ = self.fruit_states()
         return calyx[i], axis[i]
 
+    def stem_top(self, i: int) -> np.ndarray:
+        """[m] world position of berry i's peduncle top (at the truss while it hangs)."""
+        b = self.berries[i]
+        com, q = self.client.getBasePositionAndOrientation(b.uid)
+        return np.asarray(com) + _rotate_many(np.array([q]), b.stem_top[None])[0]
+
     def fruit_shoulder_centre(self, i: int) -> np.ndarray:
         return self.fruit_states()[2][i]
 
@@ -705,19 +711,13 @@ class BerryWorld:
             # the peduncle: its link is straight from the calyx to the truss
             if not (calyx[2] < plane_z < top[2]):
                 continue
-            stem_top = self._stem_top(i)
+            stem_top = self.stem_top(i)
             f = (plane_z - calyx[2]) / (stem_top[2] - calyx[2])
             crossing = calyx + f * (stem_top - calyx)
             if math.hypot(crossing[0] - pos[0], crossing[1] - pos[1]) <= g.cutter_blade_radius:
                 self.release_berry(i, float(np.linalg.norm(crossing - calyx)))
                 cut.append(i)
         return cut
-
-    def _stem_top(self, i: int) -> np.ndarray:
-        """[m] world position of berry i's peduncle top (at the truss while it hangs)."""
-        b = self.berries[i]
-        com, q = self.client.getBasePositionAndOrientation(b.uid)
-        return np.asarray(com) + _rotate_many(np.array([q]), b.stem_top[None])[0]
 
     def release_berry(self, i: int, stem_left: float, torn: bool = False) -> None:
         """Free berry i from its plant as a cut at ``stem_left`` [m] above its calyx would
