@@ -5,12 +5,14 @@ sensor on the device gives).  It rises with the fingers closed (a narrow cone
 that slips between the berries) until their tips are ``TIP_GAP`` below the
 target's tip, opens them there to the true shoulder diameter plus a small
 margin, rises until the blades' cutting position sits on the peduncle
-``stem_length`` from the calyx, closes the fingers (they push the berry a few
+``stem_length`` from the calyx (rising only while it is within ``RISE_LATERAL``
+of its aim sideways, and backing down whenever the target rides up on the
+gripper by ``LIFT_BACKOFF``), closes the fingers (they push the berry a few
 millimetres as they close), keeps following the peduncle until it is back
 within the paper's 1.5 mm, and only then sends the cut.  It shows what the
 mechanism can do when perception is perfect; the paper's controller, which uses
 only the device's sensors, is in ``baselines/``.  It follows SB3's ``predict``
-interface and keeps two flags per episode (opened, closing), cleared when the
+interface and keeps three flags per episode (opened, backing, closing), cleared when the
 env's world holds a new scene (and by ``episode_start`` or ``reset()``), so
 callers that never say an episode started still get a fresh one.
 """
@@ -42,6 +44,20 @@ target instead of sweeping its neighbours up: 85 damage-free picks of 100 agains
 closed rise (PickDense, seeds 4,000,000+, stop 13's final oracle; gaps of 2, 10 and 20 mm gave 73, 74
 and 77); checked on other seeds in the README."""
 _AT_HOLD = mm(3.0)  # [m] the closed tips count as at their stop within this distance (ours)
+RISE_LATERAL = mm(5.0)
+"""[m] the mount rises only while its sideways error to the aim is below this; beyond it, it holds its
+height and moves sideways.  Ours: rising at full speed with the berry off to one side pushed it
+further aside, the gripper followed it, and the berry was dragged until its peduncle tore (seed
+4,000,016).  Over 200 PickDense episodes (seeds 4,000,000+, stop 14) the oracle without this gate
+picked 165 without damage, with gates of 4, 5 and 6 mm 183, 185 and 176 (with ``LIFT_BACKOFF``)."""
+LIFT_BACKOFF = mm(20.0)
+"""[m] once the fingers are open, a target lifted this far above where it hangs at rest rides on the
+gripper (wedged on a finger or a neighbour) instead of entering it: the mount goes down at half
+speed, sideways still, until the target is back within half of this, and rises again.  Ours: without
+it, such targets were carried up to 140 mm and the gripper wedged until the time limit.  Over 200
+PickDense episodes (seeds 4,000,000+, stop 14, with ``RISE_LATERAL``) no back-off and back-offs at
+20, 30, 40 and 60 mm gave 178, 185, 182, 185 and 178 damage-free picks."""
+_BACKOFF_SPEED = 0.5  # [-] the descent while backing off, as a fraction of the search speed (ours)
 
 
 class OraclePolicy:
@@ -52,12 +68,13 @@ class OraclePolicy:
         self.stem_length = stem_length
         self.margin = margin
         self._opened = False
+        self._backing = False
         self._closing = False
         self._scene = None  # the world's scene the flags belong to
 
     def reset(self, index: int = 0) -> None:
         """Start a new episode (the evaluator's hook; ``episode_start`` does the same)."""
-        self._opened = self._closing = False
+        self._opened = self._backing = self._closing = False
 
     def cut_aim(self) -> np.ndarray:
         """[m] where the gripper origin must be for the cutting plane to cut the target's peduncle
@@ -92,6 +109,13 @@ class OraclePolicy:
             return action, state
         err = aim - w.mount_position()
         action[:3] = self._velocity_command(err)
+        if not self._closing:  # a target riding up on the gripper: back down until it hangs again
+            lift = w.fruit_pose(0)[0][2] - w.rest_calyx(0)[2]
+            self._backing = lift > (LIFT_BACKOFF / 2.0 if self._backing else LIFT_BACKOFF)
+            if self._backing:
+                action[:3] = (0.0, 0.0, -_BACKOFF_SPEED)
+                action[3], action[4] = servo, -1.0
+                return action, state
         aligned = np.linalg.norm(err) < _TOLERANCE and np.linalg.norm(w.gripper.velocity) < _SETTLED_SPEED
         self._closing = self._closing or aligned
         action[3] = -1.0 if self._closing else servo
@@ -99,5 +123,9 @@ class OraclePolicy:
         return action, state
 
     def _velocity_command(self, err: np.ndarray) -> np.ndarray:
-        """The mount's velocity action for a position error ``err`` [m] (P control, saturating)."""
-        return np.clip(err * _GAIN * 0.1 / self.env.unwrapped.world.mount_spec.search_speed, -1.0, 1.0)
+        """The mount's velocity action for a position error ``err`` [m] (P control, saturating; no
+        rise while the sideways error exceeds ``RISE_LATERAL``)."""
+        v = np.clip(err * _GAIN * 0.1 / self.env.unwrapped.world.mount_spec.search_speed, -1.0, 1.0)
+        if np.hypot(err[0], err[1]) > RISE_LATERAL:
+            v[2] = min(v[2], 0.0)
+        return v

@@ -63,6 +63,60 @@ def test_the_oracle_closes_the_fingers_before_it_cuts(make_env):
     assert np.linalg.norm(policy.cut_aim() - world.mount_position()) < mm(1.5)
 
 
+def test_the_oracle_rises_only_while_it_is_under_its_aim(make_env):
+    """Off to one side by more than ``RISE_LATERAL``, the oracle holds its height and moves sideways
+    (rising there pushed berries aside and tore their peduncles)."""
+    from berry_env.oracle import RISE_LATERAL
+
+    env = make_env("berry_env/PickIsolated-v0", target_offset_mm=[15, 15])
+    env.reset(seed=0)
+    policy = OraclePolicy(env)
+    world = env.unwrapped.world
+    lateral = []
+    for _ in range(40):
+        err = policy.cut_aim() - world.mount_position()
+        action, _ = policy.predict(None)
+        lateral.append(np.hypot(err[0], err[1]))
+        if lateral[-1] > RISE_LATERAL:
+            assert action[2] <= 0.0 and np.hypot(action[0], action[1]) > 0.1, (lateral[-1], action)
+        env.step(action)
+    assert lateral[0] > RISE_LATERAL > lateral[-1]  # it started 15 mm off and got under its aim
+    assert world.mount_position()[2] > -0.01  # and then rose (it starts 40-60 mm below the detection)
+
+
+def test_the_oracle_backs_down_from_a_target_riding_up_on_the_gripper(make_env):
+    from berry_env.oracle import LIFT_BACKOFF
+
+    env = make_env("berry_env/PickIsolated-v0")
+    env.reset(seed=0)
+    policy = OraclePolicy(env)
+    world = env.unwrapped.world
+    for _ in range(300):
+        action, _ = policy.predict(None)
+        if policy._opened:
+            break
+        env.step(action)
+    assert policy._opened
+    action, _ = policy.predict(None)
+    assert action[2] > 0.0  # rising into the open fingers
+    uid = world.berries[0].uid
+    pos, q = world.client.getBasePositionAndOrientation(uid)
+
+    def lift_target(dz):  # move the fruit, and drop the world's per-physics-update pose cache
+        world.client.resetBasePositionAndOrientation(uid, np.add(pos, (0.0, 0.0, dz)), q)
+        world._fruit_cache = None
+
+    lift_target(LIFT_BACKOFF * 1.5)
+    action, _ = policy.predict(None)
+    assert tuple(action[:3]) == (0.0, 0.0, -0.5) and action[4] < 0.5  # down, without cutting
+    lift_target(LIFT_BACKOFF * 0.75)
+    action, _ = policy.predict(None)
+    assert action[2] == -0.5  # still backing: the target is not yet within half the back-off lift
+    lift_target(0.0)
+    action, _ = policy.predict(None)
+    assert action[2] > 0.0  # back where it hangs: rise again
+
+
 def test_stem_length_follows_the_request(make_env):
     env = make_env("berry_env/PickIsolated-v0", berry_tilt_deg=[0, 0])
     info = run_oracle(env, 1, stem_length=mm(20))

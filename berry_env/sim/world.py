@@ -532,6 +532,10 @@ class BerryWorld:
         com, q = self.client.getBasePositionAndOrientation(b.uid)
         return np.asarray(com) + _rotate_many(np.array([q]), b.stem_top[None])[0]
 
+    def rest_calyx(self, i: int) -> np.ndarray:
+        """[m] where berry i's calyx hangs at rest: straight below its truss point by its peduncle's length."""
+        return self._anchors[i] - np.array([0.0, 0.0, self._stem_lengths[i]])
+
     def fruit_shoulder_centre(self, i: int) -> np.ndarray:
         return self.fruit_states()[2][i]
 
