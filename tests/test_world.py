@@ -23,6 +23,19 @@ def run_oracle(env, seed, **kw):
     return info
 
 
+def oracle_until(env, seed, stop):
+    """Run a fresh oracle from ``reset(seed)`` until ``stop(policy, action)`` holds for the action it
+    proposes (that action not sent); returns the policy and that action."""
+    env.reset(seed=seed)
+    policy = OraclePolicy(env)
+    for _ in range(300):
+        action, _ = policy.predict(None)
+        if stop(policy, action):
+            return policy, action
+        env.step(action)
+    raise AssertionError("the oracle never reached the wanted point in 300 steps")
+
+
 def test_oracle_picks_isolated_berries_with_the_wanted_stem(make_env):
     env = make_env("berry_env/PickIsolated-v0")
     results = [run_oracle(env, seed) for seed in range(6)]
@@ -49,15 +62,9 @@ def test_one_oracle_serves_episodes_one_after_another(make_env):
 
 def test_the_oracle_closes_the_fingers_before_it_cuts(make_env):
     env = make_env("berry_env/PickIsolated-v0")
-    env.reset(seed=0)
-    policy = OraclePolicy(env)
+    policy, action = oracle_until(env, 0, lambda policy, action: action[4] > 0.5)
     world = env.unwrapped.world
-    for _ in range(300):
-        action, _ = policy.predict(None)
-        if action[4] > 0.5:
-            break
-        env.step(action)
-    assert action[4] > 0.5 and action[3] == -1.0
+    assert action[3] == -1.0
     assert world.servo_angle < 0.01  # the fingers are already closed when the cut is sent
     # and the cutting position is on the target's peduncle, within the paper's 1.5 mm
     assert np.linalg.norm(policy.cut_aim() - world.mount_position()) < mm(1.5)
@@ -88,15 +95,8 @@ def test_the_oracle_backs_down_from_a_target_riding_up_on_the_gripper(make_env):
     from berry_env.oracle import LIFT_BACKOFF
 
     env = make_env("berry_env/PickIsolated-v0")
-    env.reset(seed=0)
-    policy = OraclePolicy(env)
+    policy, _ = oracle_until(env, 0, lambda policy, action: policy._opened)
     world = env.unwrapped.world
-    for _ in range(300):
-        action, _ = policy.predict(None)
-        if policy._opened:
-            break
-        env.step(action)
-    assert policy._opened
     action, _ = policy.predict(None)
     assert action[2] > 0.0  # rising into the open fingers
     uid = world.berries[0].uid
