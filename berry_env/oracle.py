@@ -24,17 +24,17 @@ import numpy as np
 from berry_env.gripper.kinematics import servo_angle_for_opening
 from berry_env.units import mm
 
-_GAIN = 50.0
-"""[1/s] position error -> mount velocity (full speed, 0.1 m/s, from 20 mm off).  Ours: with 200 /s
+_GAIN = 5.0
+"""[1/s] position error -> mount velocity (full speed, 0.1 m/s, from 20 mm off).  Ours: with 20 /s
 (full speed until 5 mm off, the oracle before) the fingers rose into the cluster at full speed,
-tore peduncles and set berries swinging; 50 /s gave 73 damage-free picks of 100 against 68 (PickDense,
+tore peduncles and set berries swinging; 5 /s gave 73 damage-free picks of 100 against 68 (PickDense,
 seeds 4,000,000+, stop 13, with the margin and aim of ``DEFAULT_MARGIN``'s runs)."""
 _TOLERANCE = mm(1.5)  # [m] the paper's alignment threshold, used here in 3-D
 _SETTLED_SPEED = 0.01  # [m/s] the mount counts as at rest below this speed (ours)
 _CLOSED = 0.01  # [rad] the servo counts as closed below this angle (ours: 0.6 deg, a servo step)
 DEFAULT_MARGIN = mm(2.0)
 """[m] opening beyond the true shoulder radius.  Ours: over 100 PickDense episodes (seeds
-4,000,000+, stop 13, the oracle then without its closed rise, at a gain of 200 /s and aiming where the
+4,000,000+, stop 13, the oracle then without its closed rise, at a gain of 20 /s and aiming where the
 peduncle crosses the plane 10 mm above the calyx) margins of 0, 2, 4 and 8 mm gave 56, 68, 65 and 52
 damage-free picks: a wider mouth swallows neighbours, one with no margin pushes the target away."""
 TIP_GAP = mm(5.0)
@@ -125,7 +125,7 @@ class OraclePolicy:
     def _velocity_command(self, err: np.ndarray) -> np.ndarray:
         """The mount's velocity action for a position error ``err`` [m] (P control, saturating; no
         rise while the sideways error exceeds ``RISE_LATERAL``)."""
-        v = np.clip(err * _GAIN * 0.1 / self.env.unwrapped.world.mount_spec.search_speed, -1.0, 1.0)
+        v = np.clip(err * _GAIN / self.env.unwrapped.world.mount_spec.search_speed, -1.0, 1.0)
         if np.hypot(err[0], err[1]) > RISE_LATERAL:
             v[2] = min(v[2], 0.0)
         return v
