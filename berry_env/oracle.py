@@ -6,15 +6,16 @@ that slips between the berries) until their tips are ``TIP_GAP`` below the
 target's tip, opens them there to the true shoulder diameter plus a small
 margin, rises until the blades' cutting position sits on the peduncle
 ``stem_length`` from the calyx (rising only while it is within ``RISE_LATERAL``
-of its aim sideways, and backing down whenever the target rides up on the
-gripper by ``LIFT_BACKOFF``), closes the fingers (they push the berry a few
-millimetres as they close), keeps following the peduncle until it is back
-within the paper's 1.5 mm, and only then sends the cut.  It shows what the
+of its aim sideways, and, with the fingers open, backing down whenever the
+target rides up on the gripper by ``LIFT_BACKOFF``), closes the fingers (they
+push the berry a few millimetres as they close), keeps following the peduncle
+until it is back within the paper's 1.5 mm, and only then sends the cut.  It shows what the
 mechanism can do when perception is perfect; the paper's controller, which uses
 only the device's sensors, is in ``baselines/``.  It follows SB3's ``predict``
-interface and keeps three flags per episode (opened, backing, closing), cleared when the
-env's world holds a new scene (and by ``episode_start`` or ``reset()``), so
-callers that never say an episode started still get a fresh one.
+interface and keeps three flags per episode (opened, backing, closing),
+cleared when the env's world holds a new scene (and by ``episode_start`` or
+``reset()``), so callers that never say an episode started still get a fresh
+one.
 """
 
 from __future__ import annotations
@@ -48,15 +49,16 @@ RISE_LATERAL = mm(5.0)
 """[m] the mount rises only while its sideways error to the aim is below this; beyond it, it holds its
 height and moves sideways.  Ours: rising at full speed with the berry off to one side pushed it
 further aside, the gripper followed it, and the berry was dragged until its peduncle tore (seed
-4,000,016).  Over 200 PickDense episodes (seeds 4,000,000+, stop 14) the oracle without this gate
-picked 165 without damage, with gates of 4, 5 and 6 mm 183, 185 and 176 (with ``LIFT_BACKOFF``)."""
+4,000,016).  Over 200 PickDense episodes (seeds 4,000,000+, stop 14) the oracle picked 165 without
+damage with neither this gate nor ``LIFT_BACKOFF``, 178 with a 5 mm gate alone, and, with a 40 mm
+back-off, 170 without a gate and 183, 185 and 176 with gates of 4, 5 and 6 mm."""
 LIFT_BACKOFF = mm(20.0)
 """[m] once the fingers are open, a target lifted this far above where it hangs at rest rides on the
 gripper (wedged on a finger or a neighbour) instead of entering it: the mount goes down at half
-speed, sideways still, until the target is back within half of this, and rises again.  Ours: without
-it, such targets were carried up to 140 mm and the gripper wedged until the time limit.  Over 200
-PickDense episodes (seeds 4,000,000+, stop 14, with ``RISE_LATERAL``) no back-off and back-offs at
-20, 30, 40 and 60 mm gave 178, 185, 182, 185 and 178 damage-free picks."""
+speed, with no sideways motion, until the target is back within half of this, and rises again.
+Ours: without it, such targets were carried up to 140 mm and the gripper wedged until the time
+limit.  Over 200 PickDense episodes (seeds 4,000,000+, stop 14, with ``RISE_LATERAL``) no back-off
+and back-offs at 20, 30, 40 and 60 mm gave 178, 185, 182, 185 and 178 damage-free picks."""
 _BACKOFF_SPEED = 0.5  # [-] the descent while backing off, as a fraction of the search speed (ours)
 
 
