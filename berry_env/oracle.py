@@ -9,13 +9,13 @@ margin, rises until the blades' cutting position sits on the peduncle
 of its aim sideways, and, with the fingers open, backing down whenever the
 target rides up on the gripper by ``LIFT_BACKOFF``), closes the fingers (they
 push the berry a few millimetres as they close), keeps following the peduncle
-until it is back within the paper's 1.5 mm, and only then sends the cut.  It shows what the
-mechanism can do when perception is perfect; the paper's controller, which uses
-only the device's sensors, is in ``baselines/``.  It follows SB3's ``predict``
-interface and keeps three flags per episode (opened, backing, closing),
-cleared when the env's world holds a new scene (and by ``episode_start`` or
-``reset()``), so callers that never say an episode started still get a fresh
-one.
+until it is back within the paper's 1.5 mm, and only then sends the cut.  It
+shows what the mechanism can do when perception is perfect; the paper's
+controller, which uses only the device's sensors, is in ``baselines/``.  It
+follows SB3's ``predict`` interface and keeps three flags per episode (opened,
+backing, closing), cleared when the env's world holds a new scene (and by
+``episode_start`` or ``reset()``), so callers that never say an episode started
+still get a fresh one.
 """
 
 from __future__ import annotations
