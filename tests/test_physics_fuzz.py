@@ -14,8 +14,8 @@ Each scenario runs once (cached) and is reported by these tests:
   finite, and ``BerryBody.attached`` the opposite of ``EpisodeState.cut | EpisodeState.torn``; every env step the
   observation finite and inside ``observation_space``, the reward finite, ``cut`` and
   ``damaged`` never undone, and the berries' partition (``Probe.check_partition``): each berry
-  in exactly one of *on its plant*, *in the container*, *in the punnet*, *on the ground*, or,
-  for at most ``MAX_FLIGHT_TIME`` since it last was in one of them, *in flight*; right after a
+  in exactly one of *on its plant*, *in the container*, *in the punnet*, *on the ground*, *on
+  the gripper* (touching it outside the container: carried in the open fingers, say), or, for at most ``MAX_FLIGHT_TIME`` since it last was in one of them, *in flight*; right after a
   cut sequence and at the end of an episode, no cut berry in flight;
 * bounds (``test_holds_the_speed_and_penetration_bounds``), checked every control period: no
   hanging berry faster than ``MAX_HANGING_SPEED``, no released (cut or torn) berry faster than
@@ -100,9 +100,9 @@ contact is found (the trapdoor is 15 mm thick so that it is not passed through),
 
 MAX_FLIGHT_TIME = math.sqrt(2.0 * MAX_FALL_HEIGHT / GRAVITY) + SETTLE_TIME
 """[s] longest a cut berry may be in none of the counted places (plant, container, punnet,
-ground): the fall from ``MAX_FALL_HEIGHT`` (0.45 s) plus the time the device itself allows a
+ground, gripper): the fall from ``MAX_FALL_HEIGHT`` (0.45 s) plus the time the device itself allows a
 dropped berry to come to rest (``SETTLE_TIME``, 0.6 s): 1.05 s.  Longer, and the berry rests
-somewhere the bookkeeping does not count (on a leaf, on the gripper, on the punnet's rim)."""
+somewhere the bookkeeping does not count (on a leaf, on another berry, on the punnet's rim)."""
 
 MAX_TORN_FALL = 0.30 + 0.06
 """[m] the farthest a torn berry falls before it meets the gripper: the gripper works at most
@@ -291,22 +291,25 @@ class Probe:
                 f"{np.round(w.mount_position(), 4).tolist()} m, trapdoor "
                 f"{'open' if w.gripper.trapdoor_open else 'closed'}), flags attached={b.attached} "
                 f"cut={bool(st.cut[i])} torn={bool(st.torn[i])} in_container={bool(st.in_container[i])} "
-                f"in_punnet={bool(st.in_punnet[i])} on_ground={bool(st.on_ground[i])} "
+                f"in_punnet={bool(st.in_punnet[i])} on_ground={bool(st.on_ground[i])} on_gripper={bool(st.on_gripper[i])} "
                 f"landed={bool(st.landed[i])} damaged={bool(st.damaged[i])} ({st.damage_cause[i]!r}), "
                 f"speed {w.fruit_speeds()[i]:.3f} m/s")
 
     def check_partition(self, settled: bool) -> dict[str, list[int]]:
-        """Each berry in exactly one of plant / container / punnet / ground, or in flight for at
-        most ``MAX_FLIGHT_TIME`` (not at all if ``settled``).  Returns the partition (berry indices).
+        """Each berry in exactly one of plant / container / punnet / ground / gripper, or in flight
+        for at most ``MAX_FLIGHT_TIME`` (not at all if ``settled``).  Returns the partition (berry
+        indices).
 
         plant: ``BerryBody.attached``; container: ``state.in_container`` (its centre inside the
         container's cylinder); punnet: ``state.in_punnet`` (its centre inside the punnet's box);
-        ground: ``state.on_ground`` (it touched the ground); in flight: cut or torn and none of these."""
+        ground: ``state.on_ground`` (it touched the ground); gripper: ``state.on_gripper`` (off its
+        plant and touching the gripper outside the container: carried in or on the open fingers);
+        in flight: cut or torn and none of these."""
         w, st, now = self.world, self.world.state, self.world.sim_time
-        groups = {"plant": [], "container": [], "punnet": [], "ground": [], "in flight": []}
+        groups = {"plant": [], "container": [], "punnet": [], "ground": [], "gripper": [], "in flight": []}
         for i, b in enumerate(w.berries):
             flags = {"plant": b.attached, "container": bool(st.in_container[i]), "punnet": bool(st.in_punnet[i]),
-                     "ground": bool(st.on_ground[i])}
+                     "ground": bool(st.on_ground[i]), "gripper": bool(st.on_gripper[i])}
             where = [k for k, v in flags.items() if v]
             assert len(where) <= 1, f"{self.context()} counted in {where} at once: {self._describe(i)}"
             if where:

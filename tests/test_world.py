@@ -186,6 +186,34 @@ def test_a_fall_onto_the_ground_damages(make_env):
     assert "dropped" in world.state.damage_cause[0]
 
 
+def test_a_berry_lying_on_the_gripper_is_counted_there_until_it_falls(make_env):
+    """A berry off its plant that touches the gripper outside the container is ``on_gripper``
+    (so every berry is counted somewhere: ``tests/test_physics_fuzz.py``), and no longer once
+    it has rolled off onto the ground."""
+    env = make_env("berry_env/PickIsolated-v0")
+    env.reset(seed=0)
+    world, c = env.unwrapped.world, env.unwrapped.world.client
+    world.gripper.command(np.array([0.1, 0.0, 0.0]), 0.0)
+    world.step(40)
+    world.gripper.command(np.zeros(3), 0.0)
+    world.step(10)
+    world.release_berry(0, math.nan, torn=True)
+    uid = world.berries[0].uid
+    # dropped 120 mm above the gripper origin, 3 mm off its axis, onto the closed fingers' tips
+    c.resetBasePositionAndOrientation(uid, (world.mount_position() + [0.003, 0.0, 0.12]).tolist(), [0, 0, 0, 1])
+    c.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0])
+    world._fruit_cache = None  # the pose cache is per physics update; the body was moved between them
+    st, where = world.state, []
+    for _ in range(60):
+        world.step(1)
+        touching = bool(c.getContactPoints(bodyA=uid, bodyB=world.gripper.uid))
+        assert not (st.on_gripper[0] and (st.on_ground[0] or st.in_container[0] or st.in_punnet[0]))
+        assert st.on_gripper[0] == (touching and not st.on_ground[0])
+        where.append("gripper" if st.on_gripper[0] else "ground" if st.on_ground[0] else "flight")
+    assert "gripper" in where and where[-1] == "ground", where
+    assert "gripper" not in where[where.index("ground"):], where
+
+
 def test_pushed_berry_swings_away_and_comes_back(make_env):
     env = make_env("berry_env/PickIsolated-v0", berry_tilt_deg=[0, 0])
     env.reset(seed=0)

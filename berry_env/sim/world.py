@@ -125,6 +125,9 @@ class EpisodeState:
     on_ground: np.ndarray = field(init=False)
     landed: np.ndarray = field(init=False)
     in_punnet: np.ndarray = field(init=False)
+    on_gripper: np.ndarray = field(init=False)
+    """off the plant and touching the gripper outside its container (carried in or on the open
+    fingers, say), and in none of the container, the punnet or the ground: updated every period."""
     container_order: list = field(init=False)
     release_height: np.ndarray = field(init=False)
     stem_length_left: np.ndarray = field(init=False)
@@ -139,6 +142,7 @@ class EpisodeState:
         self.on_ground = np.zeros(self.n, dtype=bool)
         self.landed = np.zeros(self.n, dtype=bool)
         self.in_punnet = np.zeros(self.n, dtype=bool)
+        self.on_gripper = np.zeros(self.n, dtype=bool)
         self.container_order: list[int] = []
         self.release_height = np.full(self.n, np.nan)
         self.stem_length_left = np.full(self.n, np.nan)
@@ -621,7 +625,9 @@ class BerryWorld:
     def _check_released(self) -> None:
         """Falls: a released berry landing on the ground or in the punnet from too high is
         bruised; one inside the container is counted, and beyond the container's capacity
-        the latest ones are crushed (ours: the container holds 7-12 berries, paper Sec. II)."""
+        the latest ones are crushed (ours: the container holds 7-12 berries, paper Sec. II).
+        A released berry in none of these places that touches the gripper is marked
+        ``on_gripper``."""
         st = self.state
         off = st.cut | st.torn
         if not off.any():
@@ -656,6 +662,10 @@ class BerryWorld:
                             where = "the ground" if surface == self.ground else "the punnet"
                             st.damage_cause[i] = f"dropped {drop:.2f} m onto {where}"
                         break
+            st.on_gripper[i] = bool(
+                not (st.in_container[i] or st.in_punnet[i] or st.on_ground[i])
+                and self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=self.gripper.uid)
+            )
         order = [i for i in st.container_order if st.in_container[i]]
         for i in order[self.scene.container_capacity:]:
             if not st.damaged[i]:
