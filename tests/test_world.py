@@ -99,12 +99,10 @@ def test_the_oracle_backs_down_from_a_target_riding_up_on_the_gripper(make_env):
     world = env.unwrapped.world
     action, _ = policy.predict(None)
     assert action[2] > 0.0  # rising into the open fingers
-    uid = world.berries[0].uid
-    pos, q = world.client.getBasePositionAndOrientation(uid)
+    pos, q = world.client.getBasePositionAndOrientation(world.berries[0].uid)
 
-    def lift_target(dz):  # move the fruit, and drop the world's per-physics-update pose cache
-        world.client.resetBasePositionAndOrientation(uid, np.add(pos, (0.0, 0.0, dz)), q)
-        world._fruit_cache = None
+    def lift_target(dz):
+        world.move_fruit(0, np.add(pos, (0.0, 0.0, dz)), q)
 
     lift_target(LIFT_BACKOFF * 1.5)
     action, _ = policy.predict(None)
@@ -200,9 +198,7 @@ def test_a_berry_lying_on_the_gripper_is_counted_there_until_it_falls(make_env):
     world.release_berry(0, math.nan, torn=True)
     uid = world.berries[0].uid
     # dropped 120 mm above the gripper origin, 3 mm off its axis, onto the closed fingers' tips
-    c.resetBasePositionAndOrientation(uid, (world.mount_position() + [0.003, 0.0, 0.12]).tolist(), [0, 0, 0, 1])
-    c.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0])
-    world._fruit_cache = None  # the pose cache is per physics update; the body was moved between them
+    world.move_fruit(0, world.mount_position() + [0.003, 0.0, 0.12])
     st, where = world.state, []
     for _ in range(60):
         world.step(1)

@@ -511,7 +511,8 @@ class BerryWorld:
     # ----------------------------------------------------------------- reading
     def fruit_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(calyx, unit axis calyx -> tip, shoulder centre) of every fruit, (n, 3) arrays [m],
-        read from Bullet once per physics update and cached."""
+        read from Bullet once per physics update and cached (a body moved between updates is seen
+        at once only when moved through ``move_fruit``)."""
         if self._fruit_cache is None:
             get_pose = self.client.getBasePositionAndOrientation
             poses = [get_pose(uid) for uid in self._berry_uids]
@@ -751,6 +752,19 @@ class BerryWorld:
         st.stem_length_left[i] = stem_left
         calyx, axis = self.fruit_pose(i)
         st.release_height[i] = (calyx + axis * b.spec.shape.length / 2.0)[2]
+        self._fruit_cache = None
+
+    def move_fruit(self, i: int, position, orientation=(0.0, 0.0, 0.0, 1.0),
+                   linear_velocity=(0.0, 0.0, 0.0)) -> None:
+        """Put berry i's body (its centre of mass) at ``position`` [m] with ``orientation`` (a
+        quaternion x, y, z, w) and ``linear_velocity`` [m/s], no spin, for scripted scenarios and
+        tests.  Goes through this method, not the client: the poses this world reads are cached
+        per physics update (``fruit_states``), and this drops the cache.  A hanging berry stays on
+        its peduncle's constraint, which pulls it back at the next step."""
+        c = self.client
+        c.resetBasePositionAndOrientation(self.berries[i].uid, [float(v) for v in position],
+                                          [float(v) for v in orientation])
+        c.resetBaseVelocity(self.berries[i].uid, [float(v) for v in linear_velocity], [0.0, 0.0, 0.0])
         self._fruit_cache = None
 
     # ------------------------------------------------------------------ checks
