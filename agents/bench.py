@@ -1,5 +1,8 @@
 """``berry bench``: the paper's controller and the shipped learned policies on the three Pick
-envs, on the same held-out seeds, as a Markdown table and a bar plot under ``results/``.
+envs, on the same held-out seeds, as a Markdown table and a bar plot under ``results/``; with
+them, as a reference and unless ``--no-oracle``, the privileged oracle (``berry_env/oracle.py``),
+which reads the simulator's state: what perfect perception reaches, not a policy the device
+could run.
 
 The seeds start at ``BENCH_SEED`` (2,000,000): far from the training seeds
 (1000 and up) and from the EvalCallback's (900,000 and up), so no benchmark
@@ -18,6 +21,8 @@ from agents.evaluation import evaluate, markdown_table
 BENCH_SEED = 2_000_000
 PICK_ENVS = ("berry_env/PickIsolated-v0", "berry_env/PickCluster-v0", "berry_env/PickDense-v0")
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
+ORACLE_ROW = "oracle (privileged)"
+"""The bench's name for the oracle's rows: it reads the true poses of the target and its peduncle."""
 
 
 def shipped_policies(policy_dir: Path = POLICY_DIR) -> list[Path]:
@@ -26,21 +31,29 @@ def shipped_policies(policy_dir: Path = POLICY_DIR) -> list[Path]:
 
 
 def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str | Path = "results/bench",
-        policies: list[str] | None = None) -> list[dict]:
+        policies: list[str] | None = None, oracle: bool = True) -> list[dict]:
+    """Evaluate the baseline, ``policies`` (SB3 zips; default the shipped ones) and, with
+    ``oracle``, the privileged oracle on every Pick env, seeds ``seed`` .. ``seed + episodes - 1``;
+    write ``bench.md``, ``bench.json`` and ``bench.png`` under ``out`` and return the results."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     names = ["baseline"] + [str(p) for p in (policies if policies is not None else shipped_policies())]
+    names += ["oracle"] if oracle else []
     results = []
     t0 = time.time()
     for env_id in PICK_ENVS:
         for name in names:
             r = evaluate(name, env_id, episodes, seed, workers, progress=True)
-            r["policy"] = Path(name).stem if name.endswith(".zip") else name
+            r["policy"] = Path(name).stem if name.endswith(".zip") else ORACLE_ROW if name == "oracle" else name
             results.append(r)
     wall = time.time() - t0
     table = markdown_table(results)
-    header = (f"`berry bench --episodes {episodes} --seed {seed} --workers {workers}`: {episodes} episodes per env "
+    command = f"berry bench --episodes {episodes} --seed {seed} --workers {workers}" + ("" if oracle else " --no-oracle")
+    header = (f"`{command}`: {episodes} episodes per env "
               f"and policy, seeds {seed}..{seed + episodes - 1} (held out from training), {wall:.0f} s wall time.\n\n")
+    if oracle:
+        header += (f"\"{ORACLE_ROW}\" is `berry_env/oracle.py`, which reads the true poses of the target and its "
+                   "peduncle: a reference for what perfect perception reaches, not a policy the device could run.\n\n")
     (out / "bench.md").write_text(header + table + "\n")
     (out / "bench.json").write_text(json.dumps([{k: v for k, v in r.items() if k != "episodes_detail"}
                                                 for r in results], indent=2))
@@ -84,6 +97,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="results/bench")
     parser.add_argument("--policy", action="append", default=None,
                         help="an SB3 zip to bench (repeatable); default: the shipped agents/policies/*.zip")
+    parser.add_argument("--no-oracle", action="store_true",
+                        help="leave out the privileged oracle's reference rows")
     args = parser.parse_args(argv)
-    run(args.episodes, args.seed, args.workers, args.out, args.policy)
+    run(args.episodes, args.seed, args.workers, args.out, args.policy, oracle=not args.no_oracle)
     return 0

@@ -192,6 +192,8 @@ def _bench(args: argparse.Namespace) -> int:
             "--out", args.out]
     for p in args.policy or []:
         argv += ["--policy", p]
+    if args.no_oracle:
+        argv.append("--no-oracle")
     return bench_main(argv)
 
 
@@ -258,6 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--workers", type=int, default=2)
     be.add_argument("--out", default="results/bench")
     be.add_argument("--policy", action="append", default=None, help="SB3 zip(s) to bench instead of the shipped ones")
+    be.add_argument("--no-oracle", action="store_true", help="leave out the privileged oracle's reference rows")
     be.set_defaults(func=_bench)
     tr = sub.add_parser("train", help="train an SB3 policy from a YAML config (configs/train/*.yaml)")
     tr.add_argument("--config", required=True)

@@ -125,7 +125,14 @@ def test_bench_reduced_writes_table_and_plot(tmp_path):
     assert {r["env_id"] for r in results} == {"berry_env/PickIsolated-v0", "berry_env/PickCluster-v0",
                                               "berry_env/PickDense-v0"}
     assert (tmp_path / "bench.md").is_file() and (tmp_path / "bench.png").is_file()
-    assert "| berry_env/PickDense-v0 | baseline |" in (tmp_path / "bench.md").read_text()
+    table = (tmp_path / "bench.md").read_text()
+    assert "| berry_env/PickDense-v0 | baseline |" in table
+    # the privileged oracle is a reference row, said to be one
+    assert "| berry_env/PickDense-v0 | oracle (privileged) |" in table and "not a policy the device" in table
+    assert [r["policy"] for r in results] == ["baseline", "oracle (privileged)"] * 3
+    without = run(episodes=1, seed=2_000_000, workers=1, out=tmp_path / "no_oracle", policies=[], oracle=False)
+    assert [r["policy"] for r in without] == ["baseline"] * 3
+    assert "oracle (privileged)" not in (tmp_path / "no_oracle" / "bench.md").read_text()
 
 
 def test_make_policy_rejects_unknown():
