@@ -78,7 +78,8 @@ def _plot(results: list[dict], path: Path) -> None:
         vals = [r["damage_free_success_rate"] for r in rows]
         lo = [v - r["damage_free_success_ci95"][0] for v, r in zip(vals, rows)]
         hi = [r["damage_free_success_ci95"][1] - v for v, r in zip(vals, rows)]
-        ax.bar(np.arange(len(envs)) + k * width, vals, width, yerr=[lo, hi], capsize=3, label=pol)
+        ax.bar(np.arange(len(envs)) + k * width, vals, width, yerr=[lo, hi], capsize=3, label=pol,
+               hatch="//" if pol == ORACLE_ROW else None)  # a reference, not a device policy
     ax.set_xticks(np.arange(len(envs)) + width * (len(pols) - 1) / 2)
     ax.set_xticklabels([e.split("/")[1] for e in envs])
     ax.set_ylabel("damage-free success (95 % CI)")
