@@ -59,8 +59,34 @@ class RandomPolicy:
         return self.env.action_space.sample(), state
 
 
+_POLICY_MODULES = {"sb3_contrib.tqc": "tqc", "sb3_contrib.ppo_recurrent": "recurrentppo",
+                   "stable_baselines3.sac": "sac", "stable_baselines3.td3": "td3"}
+"""Which algorithm a model zip's policy class (its module, as the zip records it) belongs to, where
+the class is that algorithm's own (PPO's and A2C's is SB3's common ``ActorCriticPolicy``)."""
+
+
+def _algo_of_zip(path: str) -> str | None:
+    """The algorithm a model zip was trained with: the ``algo`` of the training config saved beside
+    it, else the one its policy class belongs to (``_POLICY_MODULES``), else None."""
+    import json
+    import zipfile
+
+    algo = model_config(path).get("algo")
+    if algo:
+        return str(algo).lower()
+    try:
+        with zipfile.ZipFile(path if path.endswith(".zip") else path + ".zip") as z:
+            module = json.loads(z.read("data"))["policy_class"].get("__module__", "")
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    return next((a for prefix, a in _POLICY_MODULES.items() if module.startswith(prefix)), None)
+
+
 def load_sb3_model(path: str):
-    """Load an SB3 (or sb3-contrib) model zip, trying the algorithms it could be."""
+    """Load an SB3 (or sb3-contrib) model zip as the algorithm it was trained with (``_algo_of_zip``),
+    or, where that is not known, as the first algorithm that loads it.  (SB3's ``load`` builds the
+    model with the policy class the zip records, so ``SAC.load`` of a TQC zip succeeds and gives a
+    SAC holding a TQC policy: the algorithm has to be known, not guessed by trying.)"""
     from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 
     candidates = [PPO, SAC, TD3, A2C, DDPG]
@@ -70,6 +96,10 @@ def load_sb3_model(path: str):
         candidates += [TQC, RecurrentPPO]
     except ImportError:
         pass
+    known = _algo_of_zip(path)
+    by_name = {algo.__name__.lower(): algo for algo in candidates}
+    if known is not None and known in by_name:
+        return by_name[known].load(path, device="cpu")
     errors = []
     for algo in candidates:
         try:

@@ -55,6 +55,29 @@ def test_training_smoke_saves_loads_evaluates_and_resumes(tmp_path):
     assert PPO.load(resumed / "model.zip").num_timesteps >= before + 1024
 
 
+def test_off_policy_training_smoke_with_the_tqc_config(tmp_path):
+    """The TQC config (sb3-contrib) trains, saves, loads as TQC and evaluates (cut down: a few hundred
+    steps on PickIsolated-v0)."""
+    from sb3_contrib import TQC
+
+    from agents.evaluation import load_sb3_model
+    from agents.train import load_config, train
+
+    shipped = yaml.safe_load((ROOT / "configs" / "train" / "tqc_dense_residual.yaml").read_text())
+    assert shipped["algo"] == "tqc" and shipped["residual"]
+    shipped.update(env_id="berry_env/PickIsolated-v0", total_timesteps=600, eval_freq=400, eval_episodes=1,
+                   checkpoint_freq=400, out_dir=str(tmp_path / "run"), policy_kwargs={"net_arch": [32, 32]})
+    shipped["hyperparams"].update(buffer_size=1000, learning_starts=200, batch_size=32)
+    path = tmp_path / "tqc.yaml"
+    path.write_text(yaml.safe_dump(shipped))
+    run = train(load_config(path), progress_bar=False)
+    assert (run / "model.zip").is_file() and (run / "best" / "best_model.zip").is_file()
+    model = load_sb3_model(str(run / "model.zip"))
+    assert isinstance(model, TQC) and model.num_timesteps >= 600
+    result = evaluate(str(run / "model.zip"), "berry_env/PickIsolated-v0", 1, seed=7)
+    assert result["episodes"] == 1
+
+
 def test_training_config_errors_name_the_key(tmp_path):
     from agents.train import load_config
 
