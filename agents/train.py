@@ -267,6 +267,27 @@ def _worker_crashed(exc: BaseException, model, cfg: dict, envs: dict, out: Path,
     return WorkerCrashedError("\n".join(lines), dead, steps, checkpoint, command)
 
 
+def replay_buffer_path(checkpoint: str | Path) -> Path:
+    """Where SB3's ``CheckpointCallback`` (``name_prefix="model"``) saves the replay buffer that goes
+    with checkpoint ``model_<steps>_steps.zip``: ``model_replay_buffer_<steps>_steps.pkl`` beside it."""
+    p = Path(checkpoint)
+    return p.with_name(p.name.replace("model_", "model_replay_buffer_", 1)).with_suffix(".pkl")
+
+
+def _load_replay_buffer(model, checkpoint: str) -> None:
+    """Give an off-policy ``model`` resumed from ``checkpoint`` the replay buffer saved with it; without
+    one (a best or final model, or a checkpoint from before buffers were saved) it resumes with an
+    empty buffer, and says so."""
+    if getattr(model, "replay_buffer", None) is None:
+        return  # on-policy: nothing to load
+    path = replay_buffer_path(checkpoint)
+    if path.is_file():
+        model.load_replay_buffer(path)
+    else:
+        print(f"berry train: no replay buffer beside {checkpoint} ({path.name}): resuming with an empty one",
+              file=sys.stderr)
+
+
 def train(cfg: dict, resume: str | None = None, progress_bar: bool = True, config_path: str | Path | None = None,
           callbacks: list | None = None) -> Path:
     """Train as the config says; returns the run folder.
@@ -288,6 +309,7 @@ def train(cfg: dict, resume: str | None = None, progress_bar: bool = True, confi
     algo = _algo(cfg["algo"])
     if resume:
         model = algo.load(resume, env=env, device=cfg["device"], tensorboard_log=str(out / "tb"))
+        _load_replay_buffer(model, resume)
     else:
         model = algo(cfg["policy"], env, seed=cfg["seed"], verbose=0, device=cfg["device"],
                      tensorboard_log=str(out / "tb"), policy_kwargs=cfg["policy_kwargs"] or None,
@@ -296,8 +318,9 @@ def train(cfg: dict, resume: str | None = None, progress_bar: bool = True, confi
     # the progress bar as SB3 adds it for progress_bar=True (last), but here so it can be closed after a crash
     pbar = ProgressBarCallback() if progress_bar else None
     callback_list = CallbackList([
+        # off-policy algorithms (SAC, TD3, TQC) also save their replay buffer, which a resume loads
         CheckpointCallback(save_freq=max(cfg["checkpoint_freq"] // per_env, 1), save_path=str(out / "checkpoints"),
-                           name_prefix="model"),
+                           name_prefix="model", save_replay_buffer=True),
         _seeded_eval_callback(cfg["eval_seed"], eval_env=eval_env, n_eval_episodes=cfg["eval_episodes"],
                               eval_freq=max(cfg["eval_freq"] // per_env, 1), best_model_save_path=str(out / "best"),
                               log_path=str(out / "eval"), deterministic=True),

@@ -76,6 +76,28 @@ def test_off_policy_training_smoke_with_the_tqc_config(tmp_path):
     assert isinstance(model, TQC) and model.num_timesteps >= 600
     result = evaluate(str(run / "model.zip"), "berry_env/PickIsolated-v0", 1, seed=7)
     assert result["episodes"] == 1
+    # a resume from a checkpoint continues with the replay buffer saved beside it
+    from agents.train import replay_buffer_path
+
+    ckpt = sorted((run / "checkpoints").glob("model_*_steps.zip"))[-1]
+    saved = TQC.load(ckpt)
+    saved.load_replay_buffer(replay_buffer_path(ckpt))
+    n_saved = saved.replay_buffer.size()
+    assert n_saved > 0
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class BufferAtStart(BaseCallback):
+        def _on_training_start(self):
+            self.rows = self.model.replay_buffer.size()
+
+        def _on_step(self):
+            return True
+
+    for source, expected in ((ckpt, n_saved), (run / "best" / "best_model.zip", 0)):  # the best model has none
+        seen = BufferAtStart()
+        cfg2 = dict(load_config(path), out_dir=str(tmp_path / f"resumed_{expected}"), total_timesteps=200)
+        resumed = train(cfg2, resume=str(source), progress_bar=False, callbacks=[seen])
+        assert (resumed / "model.zip").is_file() and seen.rows == expected, (source, seen.rows)
 
 
 def test_training_config_errors_name_the_key(tmp_path):
