@@ -186,10 +186,12 @@ def test_make_policy_rejects_unknown():
         make_policy("nope", env)
 
 
-def test_shipped_dense_policy_on_fixed_seeds():
-    """The shipped PickDense policy, on 10 fixed held-out seeds: at least 3 damage-free picks (3 when it
-    was shipped, the paper's controller 4 on the same seeds; 4 and 4 on the contacts of stop 12; the
-    simulation is deterministic, so a change here means the policy or the env changed)."""
-    policy = ROOT / "agents" / "policies" / "ppo_dense_residual.zip"
+@pytest.mark.parametrize("name, picks", [("ppo_dense_residual", 3), ("tqc_dense_residual", 4)])
+def test_shipped_dense_policy_on_fixed_seeds(name, picks):
+    """A shipped PickDense policy, on 10 fixed held-out seeds: at least ``picks`` damage-free picks.
+    PPO: 3 when it was shipped, the paper's controller 4 on the same seeds; 4 and 4 on the contacts of
+    stop 12.  TQC (stop 15): 4, the controller 4.  The simulation is deterministic, so a change here
+    means the policy or the env changed."""
+    policy = ROOT / "agents" / "policies" / f"{name}.zip"
     result = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1)
-    assert sum(e["damage_free_success"] for e in result["episodes_detail"]) >= 3
+    assert sum(e["damage_free_success"] for e in result["episodes_detail"]) >= picks
