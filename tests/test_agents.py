@@ -139,6 +139,20 @@ def test_rl_zoo3_trains_from_the_shipped_hyperparameters(tmp_path):
     assert list(tmp_path.glob("ppo/*/*.zip"))
 
 
+def test_rl_zoo3_trains_the_tqc_residual_config(tmp_path):
+    """configs/zoo/tqc_residual.yml (TQC, the env in ResidualWrapper) runs under rl-zoo3 (cut down)."""
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "tqc", "--env", "berry_env/PickIsolated-v0",
+           "--gym-packages", "berry_env", "-conf", str(ROOT / "configs" / "zoo" / "tqc_residual.yml"), "-n", "300",
+           "--log-folder", str(tmp_path), "--eval-freq", "-1", "-params", "learning_starts:100", "buffer_size:1000",
+           "batch_size:32", "policy_kwargs:dict(net_arch=[32, 32], log_std_init=-3)"]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=tmp_path)
+    from sb3_contrib import TQC
+
+    (zip_path,) = tmp_path.glob("tqc/*/berry_env-PickIsolated-v0.zip")
+    model = TQC.load(zip_path)
+    assert model.action_space.shape == (3,)  # the residual's corrections, not the env's 5 actions
+
+
 def test_zoo_train_runs_rl_zoo3_with_polling_workers(tmp_path):
     """``python -m agents.zoo_train`` is rl-zoo3's script; with ``--vec-env subproc`` its envs run in
     PollingSubprocVecEnv (rl-zoo3's ``default_vec_env_cls`` hook), and a short run trains and saves."""
