@@ -21,6 +21,7 @@ Metrics (Pick envs; each episode picks one target):
 
 from __future__ import annotations
 
+
 import json
 import math
 import multiprocessing as mp
@@ -68,7 +69,6 @@ the class is that algorithm's own (PPO's and A2C's is SB3's common ``ActorCritic
 def _algo_of_zip(path: str) -> str | None:
     """The algorithm a model zip was trained with: the ``algo`` of the training config saved beside
     it, else the one its policy class belongs to (``_POLICY_MODULES``), else None."""
-    import json
     import zipfile
 
     algo = model_config(path).get("algo")
@@ -87,6 +87,16 @@ def load_sb3_model(path: str):
     or, where that is not known, as the first algorithm that loads it.  (SB3's ``load`` builds the
     model with the policy class the zip records, so ``SAC.load`` of a TQC zip succeeds and gives a
     SAC holding a TQC policy: the algorithm has to be known, not guessed by trying.)"""
+    known = _algo_of_zip(path)
+    if known is not None:
+        from agents.train import _algo  # the training's own table of algorithm names
+
+        try:
+            algo = _algo(known)
+        except ValueError:  # a name training does not know: try them all below
+            algo = None
+        if algo is not None:
+            return algo.load(path, device="cpu")
     from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
 
     candidates = [PPO, SAC, TD3, A2C, DDPG]
@@ -96,10 +106,6 @@ def load_sb3_model(path: str):
         candidates += [TQC, RecurrentPPO]
     except ImportError:
         pass
-    known = _algo_of_zip(path)
-    by_name = {algo.__name__.lower(): algo for algo in candidates}
-    if known is not None and known in by_name:
-        return by_name[known].load(path, device="cpu")
     errors = []
     for algo in candidates:
         try:
