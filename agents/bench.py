@@ -16,7 +16,7 @@ import json
 import time
 from pathlib import Path
 
-from agents.evaluation import evaluate, markdown_table
+from agents.evaluation import evaluate, markdown_table, paired_comparison
 
 BENCH_SEED = 2_000_000
 PICK_ENVS = ("berry_env/PickIsolated-v0", "berry_env/PickCluster-v0", "berry_env/PickDense-v0")
@@ -42,15 +42,23 @@ def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str |
     results = []
     t0 = time.time()
     for env_id in PICK_ENVS:
+        baseline = None
         for name in names:
             r = evaluate(name, env_id, episodes, seed, workers, progress=True)
             r["policy"] = Path(name).stem if name.endswith(".zip") else ORACLE_ROW if name == "oracle" else name
+            if name == "baseline":
+                baseline = r
+            else:  # episode by episode against the controller's run on the same seeds
+                r["vs_baseline"] = paired_comparison(r["episodes_detail"], baseline["episodes_detail"])
             results.append(r)
     wall = time.time() - t0
     table = markdown_table(results)
     command = f"berry bench --episodes {episodes} --seed {seed} --workers {workers}" + ("" if oracle else " --no-oracle")
     header = (f"`{command}`: {episodes} episodes per env "
               f"and policy, seeds {seed}..{seed + episodes - 1} (held out from training), {wall:.0f} s wall time.\n\n")
+    header += ("The last column compares each policy with the controller episode by episode, damage-free: "
+               "+episodes only it picked / -episodes only the controller picked, and the exact McNemar "
+               "p-value of that split.\n\n")
     if oracle:
         header += (f"\"{ORACLE_ROW}\" is `berry_env/oracle.py`, which reads the true poses of the target and its "
                    "peduncle: a reference for what perfect perception reaches, not a policy the device could run.\n\n")

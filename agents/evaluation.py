@@ -17,6 +17,9 @@ Metrics (Pick envs; each episode picks one target):
 * ``stem_length_mm``: {mean, std} over the episodes whose target was cut;
 * ``time_per_berry_s``: {mean, std} of simulated time per picked berry (an episode's
   sim time for a successful Pick episode; Harvest: picking time per berry).
+
+Two runs on the same seeds are compared episode by episode with ``paired_comparison``
+(``berry bench`` compares every policy with the controller so).
 """
 
 from __future__ import annotations
@@ -45,6 +48,23 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> lis
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
     return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
+def paired_comparison(records: list[dict], reference: list[dict], key: str = "damage_free_success") -> dict:
+    """Episode-by-episode comparison of two runs on the same seeds (their ``episodes_detail``):
+    ``only_policy`` episodes that ``records`` got right by ``key`` and ``reference`` did not,
+    ``only_reference`` the other way round, and ``p_value``, the exact two-sided McNemar test of that
+    split (a binomial test of the discordant episodes at 1/2): the chance of a split at least as
+    uneven if neither run were better.  ValueError if the runs' seeds differ."""
+    seeds, ref_seeds = [r["seed"] for r in records], [r["seed"] for r in reference]
+    if seeds != ref_seeds:
+        raise ValueError(f"paired_comparison needs the same seeds in the same order, got {len(seeds)} episodes "
+                         f"from seed {seeds[:1]} and {len(ref_seeds)} from seed {ref_seeds[:1]}")
+    only = sum(1 for a, b in zip(records, reference) if a[key] and not b[key])
+    only_ref = sum(1 for a, b in zip(records, reference) if b[key] and not a[key])
+    n, k = only + only_ref, min(only, only_ref)
+    p = min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n) if n else 1.0
+    return {"key": key, "only_policy": only, "only_reference": only_ref, "p_value": p}
 
 
 class RandomPolicy:
@@ -312,16 +332,23 @@ def markdown_table(results: list[dict]) -> str:
     def fmt(stat, digits=1):
         return "-" if stat["mean"] is None else f"{stat['mean']:.{digits}f} +/- {stat['std']:.{digits}f}"
 
+    paired = any("vs_baseline" in r for r in results)
+
+    def vs(r):
+        c = r.get("vs_baseline")
+        return "-" if c is None else f"+{c['only_policy']} / -{c['only_reference']} (p = {c['p_value']:.2g})"
+
     lines = [
-        "| env | policy | episodes | success [95 % CI] | damage-free success | damage | wrong berries | stem length [mm] | time per berry [s] |",
-        "|---|---|---:|---|---:|---:|---:|---:|---:|",
+        "| env | policy | episodes | success [95 % CI] | damage-free success | damage | wrong berries | stem length [mm] | time per berry [s] |"
+        + (" damage-free vs controller, paired |" if paired else ""),
+        "|---|---|---:|---|---:|---:|---:|---:|---:|" + ("---:|" if paired else ""),
     ]
     for r in results:
         lo, hi = r["success_ci95"]
         lines.append(
             f"| {r['env_id']} | {r['policy']} | {r['episodes']} | {r['success_rate']:.1%} [{lo:.1%}, {hi:.1%}] "
             f"| {r['damage_free_success_rate']:.1%} | {r['damage_rate']:.1%} | {r['wrong_berry_rate']:.1%} "
-            f"| {fmt(r['stem_length_mm'])} | {fmt(r['time_per_berry_s'], 2)} |"
+            f"| {fmt(r['stem_length_mm'])} | {fmt(r['time_per_berry_s'], 2)} |" + (f" {vs(r)} |" if paired else "")
         )
     return "\n".join(lines)
 

@@ -1,5 +1,6 @@
 """Training, resuming, rl-zoo3, the shipped policies and the benchmark."""
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -189,9 +190,37 @@ def test_bench_reduced_writes_table_and_plot(tmp_path):
     # the privileged oracle is a reference row, said to be one
     assert "| berry_env/PickDense-v0 | oracle (privileged) |" in table and "not a policy the device" in table
     assert [r["policy"] for r in results] == ["baseline", "oracle (privileged)"] * 3
+    # each policy row is compared with the controller's run on the same seeds, episode by episode
+    assert "damage-free vs controller, paired" in table
+    for base, oracle in zip(results[::2], results[1::2]):
+        c = oracle["vs_baseline"]
+        wins = sum(e["damage_free_success"] for e in oracle["episodes_detail"])
+        base_wins = sum(e["damage_free_success"] for e in base["episodes_detail"])
+        assert c["only_policy"] - c["only_reference"] == wins - base_wins
+        assert "vs_baseline" not in base
     without = run(episodes=1, seed=2_000_000, workers=1, out=tmp_path / "no_oracle", policies=[], oracle=False)
     assert [r["policy"] for r in without] == ["baseline"] * 3
     assert "oracle (privileged)" not in (tmp_path / "no_oracle" / "bench.md").read_text()
+
+
+def test_paired_comparison_counts_discordant_episodes_and_gives_the_exact_mcnemar_p():
+    from agents.evaluation import paired_comparison
+
+    def run(picks):
+        return [{"seed": 10 + i, "damage_free_success": bool(x)} for i, x in enumerate(picks)]
+
+    # 19 episodes only the policy picked, 10 only the reference, 5 both, 3 neither
+    policy, reference = run([1] * 19 + [0] * 10 + [1] * 5 + [0] * 3), run([0] * 19 + [1] * 10 + [1] * 5 + [0] * 3)
+    c = paired_comparison(policy, reference)
+    assert (c["only_policy"], c["only_reference"]) == (19, 10)
+    # two-sided exact binomial tail of 10 or fewer of 29 at 1/2, written out
+    assert c["p_value"] == pytest.approx(2 * sum(math.comb(29, i) for i in range(11)) / 2**29)
+    assert c["p_value"] == pytest.approx(0.136, abs=5e-4)
+    assert paired_comparison(run([1] * 5), run([0] * 5))["p_value"] == pytest.approx(0.0625)  # 2 / 2^5
+    assert paired_comparison(run([1, 0]), run([0, 1]))["p_value"] == 1.0
+    assert paired_comparison(run([1, 1]), run([1, 1]))["p_value"] == 1.0  # no discordant episode
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_comparison(run([1, 0]), run([1, 0, 1]))
 
 
 def test_make_policy_rejects_unknown():

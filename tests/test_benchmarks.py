@@ -46,3 +46,34 @@ def test_vec_scaling_measures_the_vector_envs_and_the_machine(tmp_path):
     idle = figures["step_after_idle"][0]
     assert idle["back_to_back_us"] > 0 and idle["after_idle_us"] > 0
     assert "independent processes" in text and "after sleeping" in text
+
+
+def test_outcome_noise_runs_the_controller_plain_through_the_residual_path_and_with_noise(tmp_path):
+    text, figures = _run("outcome_noise.py", "--episodes", "3", "--noise-seeds", "1", "--sigma", "0.5",
+                         "--measure-episodes", "1", "--workers", "2", tmp_path=tmp_path)
+    plain, zero, noisy = figures["runs"]
+    assert plain["sigma"] is None and zero["sigma"] == 0.0 and noisy["sigma"] == 0.5
+    # the residual path with no correction is the controller, episode for episode
+    assert zero["episodes_differing"] == 0 and zero["damage_free"] == plain["damage_free"]
+    assert zero["vs_controller"]["only_policy"] == zero["vs_controller"]["only_reference"] == 0
+    # half the correction range of noise changes the episodes
+    assert noisy["episodes_differing"] > 0
+    c = noisy["vs_controller"]
+    assert c["only_policy"] - c["only_reference"] == noisy["damage_free"] - plain["damage_free"]
+    assert {s["policy"] for s in figures["corrections"]} == {"ppo_dense_residual", "tqc_dense_residual"}
+    assert all(s["mean_abs_correction"] > 0 and s["steps"] > 0 for s in figures["corrections"])
+    assert "| run | damage-free | vs the controller, paired |" in text
+
+
+def test_reset_parts_times_every_stage_of_a_reset(tmp_path):
+    text, figures = _run("reset_parts.py", "--env", "berry_env/PickIsolated-v0", "berry_env/Harvest-v0",
+                         "--resets", "3", "--rounds", "1", tmp_path=tmp_path)
+    assert [r["env_id"] for r in figures["rows"]] == ["berry_env/PickIsolated-v0", "berry_env/Harvest-v0"]
+    for r in figures["rows"]:
+        parts = r["parts_ms"]
+        assert len(r["reset_ms_rounds"]) == 1 and r["reset_ms"] > 0
+        # every stage ran (leaves aside: PickIsolated has none), and none is counted twice: the stages
+        # are disjoint stretches of the reset, so with one round they add up to less than it
+        assert all(parts[p] > 0 for p in parts if p not in ("Bullet: leaves placed", "the rest"))
+        assert parts["the rest"] > 0
+    assert "| **reset** |" in text and "| of which Bullet's stages |" in text

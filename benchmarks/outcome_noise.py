@@ -1,0 +1,163 @@
+"""How far a meaningless change moves the paper's controller's damage-free rate on the bench seeds,
+and how large the shipped residual policies' corrections are: the yardstick for reading the
+differences between policies in ``berry bench``.
+
+    python benchmarks/outcome_noise.py [--env ID] [--episodes 200] [--seed 2000000] [--sigma 0.0175]
+                                       [--noise-seeds 3] [--workers 2] [--json out.json]
+
+In a dense cluster a pick is chaotic: a correction far below anything the device could resolve
+sends the gripper past a neighbour on the other side, and the episode ends otherwise.  So the
+controller is run
+
+* as it is;
+* through the residual path of the shipped policies (``agents.residual.ResidualAgent``, scale
+  ``RESIDUAL_SCALE``) with a zero correction: the path itself must change nothing;
+* with a correction of seeded Gaussian noise, std ``--sigma`` of the correction range on each
+  axis, one run per noise seed (the noise of episode k comes from (noise seed, its env seed), so
+  the result does not depend on how episodes are split over workers);
+
+each compared with the plain controller episode by episode (``paired_comparison``).  Then every
+shipped residual policy's own corrections are measured over ``--measure-episodes`` of the same
+episodes: the mean absolute correction, as a share of its range and in mm/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import berry_env  # noqa: F401  (registers the ids)
+from agents.bench import BENCH_SEED, shipped_policies
+from agents.evaluation import make_policy, model_config, paired_comparison, run_episode
+from agents.residual import RESIDUAL_DIMS, ResidualAgent
+
+RESIDUAL_SCALE = 0.3
+"""[-] correction scale of the perturbed runs: the shipped policies' ``residual_scale``."""
+
+DEFAULT_SIGMA = 0.0175
+"""[-] default noise std per axis, as a share of the correction range: Gaussian noise of this std
+has a mean absolute value of 0.014, the shipped TQC policy's mean correction (measured, stop 16)."""
+
+
+class _Noise:
+    """A stand-in for a trained model: seeded Gaussian corrections of std ``sigma``."""
+
+    def __init__(self, sigma: float) -> None:
+        self.sigma = sigma
+        self.rng = np.random.default_rng(0)
+
+    def predict(self, observation, deterministic: bool = True):
+        return self.rng.normal(0.0, self.sigma, RESIDUAL_DIMS).astype(np.float32), None
+
+
+class PerturbedController:
+    """The paper's controller through the residual path with noise of std ``sigma`` as the correction
+    (``sigma`` 0: no correction), its noise seeded per episode from (``noise_seed``, env seed)."""
+
+    def __init__(self, env, sigma: float, noise_seed: int) -> None:
+        self._noise = _Noise(sigma)
+        self._agent = ResidualAgent(self._noise, env, RESIDUAL_SCALE)
+        self.noise_seed = noise_seed
+
+    def seed(self, seed: int) -> None:
+        self._noise.rng = np.random.default_rng([self.noise_seed, seed])
+
+    def reset(self, index: int = 0) -> None:
+        self._agent.reset(index)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self._agent.predict(observation, state, episode_start, deterministic)
+
+
+def _run(job: tuple) -> list[dict]:
+    """One run: ``(env_id, seeds, sigma, noise_seed)``, sigma None for the plain controller."""
+    env_id, seeds, sigma, noise_seed = job
+    env = gym.make(env_id)
+    try:
+        policy = make_policy("baseline", env) if sigma is None else PerturbedController(env, sigma, noise_seed)
+        return [run_episode(env, policy, s) for s in seeds]
+    finally:
+        env.close()
+
+
+def correction_size(path: Path, env_id: str, seeds: list[int]) -> dict:
+    """The mean absolute correction of shipped residual policy ``path`` over every step of the
+    episodes ``seeds``: as a share of the correction range, and in mm/s."""
+    env = gym.make(env_id)
+    try:
+        agent = make_policy(str(path), env)
+        if not isinstance(agent, ResidualAgent):
+            return {}
+        seen = []
+        predict = agent.model.predict
+
+        def recording(obs, deterministic=True):
+            residual, state = predict(obs, deterministic=deterministic)
+            seen.append(np.abs(np.asarray(residual, dtype=float)))
+            return residual, state
+
+        agent.model.predict = recording
+        for s in seeds:
+            run_episode(env, agent, s)
+        share = float(np.mean(seen))
+        speed = env.unwrapped.mount_spec.search_speed
+        return {"policy": path.stem, "steps": len(seen), "mean_abs_correction": share,
+                "mean_abs_correction_mm_s": share * agent.scale * speed * 1000.0,
+                "scale": float(model_config(str(path)).get("residual_scale", agent.scale))}
+    finally:
+        env.close()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--env", default="berry_env/PickDense-v0")
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=BENCH_SEED)
+    parser.add_argument("--sigma", type=float, default=DEFAULT_SIGMA)
+    parser.add_argument("--noise-seeds", type=int, default=3)
+    parser.add_argument("--measure-episodes", type=int, default=20)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args(argv)
+    if not (np.isfinite(args.sigma) and args.sigma > 0):
+        raise SystemExit(f"--sigma must be a finite number > 0, got {args.sigma}")
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    runs = [("the paper's controller", None, 0), ("through the residual path, no correction", 0.0, 0)]
+    runs += [(f"with noise, sigma {args.sigma:g}, noise seed {k}", args.sigma, k) for k in range(1, args.noise_seeds + 1)]
+    t0 = time.time()
+    ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+    with ctx.Pool(args.workers) as pool:
+        records = pool.map(_run, [(args.env, seeds, sigma, k) for _, sigma, k in runs])
+    plain = records[0]
+    rows = []
+    print(f"`python benchmarks/outcome_noise.py --env {args.env} --episodes {args.episodes} --seed {args.seed} "
+          f"--sigma {args.sigma:g} --noise-seeds {args.noise_seeds}`: {time.time() - t0:.0f} s\n")
+    print("| run | damage-free | vs the controller, paired | episodes that differ at all |")
+    print("|---|---:|---:|---:|")
+    for (name, sigma, k), recs in zip(runs, records):
+        picks = sum(r["damage_free_success"] for r in recs)
+        c = paired_comparison(recs, plain)
+        differ = sum(1 for a, b in zip(recs, plain) if a != b)
+        rows.append({"run": name, "sigma": sigma, "noise_seed": k, "damage_free": picks, "episodes": len(recs),
+                     "vs_controller": c, "episodes_differing": differ})
+        vs = "-" if sigma is None else f"+{c['only_policy']} / -{c['only_reference']} (p = {c['p_value']:.2g})"
+        print(f"| {name} | {picks}/{len(recs)} = {picks / len(recs):.1%} | {vs} | {differ} |")
+    sizes = [s for s in (correction_size(p, args.env, seeds[:args.measure_episodes]) for p in shipped_policies()) if s]
+    print(f"\nThe shipped residual policies' corrections over episodes {seeds[0]}..{seeds[args.measure_episodes - 1]}:\n")
+    print("| policy | steps | mean absolute correction (share of its range) | in mm/s |")
+    print("|---|---:|---:|---:|")
+    for s in sizes:
+        print(f"| {s['policy']} | {s['steps']} | {s['mean_abs_correction']:.3f} | {s['mean_abs_correction_mm_s']:.2f} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"runs": rows, "corrections": sizes}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
