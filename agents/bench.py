@@ -2,7 +2,10 @@
 envs, on the same held-out seeds, as a Markdown table and a bar plot under ``results/``; with
 them, as a reference and unless ``--no-oracle``, the privileged oracle (``berry_env/oracle.py``),
 which reads the simulator's state: what perfect perception reaches, not a policy the device
-could run.
+could run.  Every row but the controller's is compared with the controller's episode by
+episode (``paired_comparison``): a pick in a dense cluster is chaotic, so two rates on the same
+seeds differ by a few points even when one policy is the other plus noise
+(``benchmarks/outcome_noise.py``).
 
 The seeds start at ``BENCH_SEED`` (2,000,000): far from the training seeds
 (1000 and up) and from the EvalCallback's (900,000 and up), so no benchmark
