@@ -59,9 +59,10 @@ def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str |
     command = f"berry bench --episodes {episodes} --seed {seed} --workers {workers}" + ("" if oracle else " --no-oracle")
     header = (f"`{command}`: {episodes} episodes per env "
               f"and policy, seeds {seed}..{seed + episodes - 1} (held out from training), {wall:.0f} s wall time.\n\n")
-    header += ("The last column compares each policy with the controller episode by episode, damage-free: "
-               "+episodes only it picked / -episodes only the controller picked, and the exact McNemar "
-               "p-value of that split.\n\n")
+    if len(names) > 1:  # the paired column is there
+        header += ("The last column compares each policy with the controller episode by episode, damage-free: "
+                   "+episodes only it picked / -episodes only the controller picked, and the exact McNemar "
+                   "p-value of that split.\n\n")
     if oracle:
         header += (f"\"{ORACLE_ROW}\" is `berry_env/oracle.py`, which reads the true poses of the target and its "
                    "peduncle: a reference for what perfect perception reaches, not a policy the device could run.\n\n")

@@ -24,7 +24,6 @@ Two runs on the same seeds are compared episode by episode with ``paired_compari
 
 from __future__ import annotations
 
-
 import json
 import math
 import multiprocessing as mp

@@ -34,7 +34,7 @@ import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
 from agents.bench import BENCH_SEED, shipped_policies
-from agents.evaluation import make_policy, model_config, paired_comparison, run_episode
+from agents.evaluation import make_policy, paired_comparison, run_episode
 from agents.residual import RESIDUAL_DIMS, ResidualAgent
 
 RESIDUAL_SCALE = 0.3
@@ -108,8 +108,7 @@ def correction_size(path: Path, env_id: str, seeds: list[int]) -> dict:
         share = float(np.mean(seen))
         speed = env.unwrapped.mount_spec.search_speed
         return {"policy": path.stem, "steps": len(seen), "mean_abs_correction": share,
-                "mean_abs_correction_mm_s": share * agent.scale * speed * 1000.0,
-                "scale": float(model_config(str(path)).get("residual_scale", agent.scale))}
+                "mean_abs_correction_mm_s": share * agent.scale * speed * 1000.0, "scale": agent.scale}
     finally:
         env.close()
 

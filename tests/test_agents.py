@@ -201,6 +201,7 @@ def test_bench_reduced_writes_table_and_plot(tmp_path):
     without = run(episodes=1, seed=2_000_000, workers=1, out=tmp_path / "no_oracle", policies=[], oracle=False)
     assert [r["policy"] for r in without] == ["baseline"] * 3
     assert "oracle (privileged)" not in (tmp_path / "no_oracle" / "bench.md").read_text()
+    assert "last column" not in (tmp_path / "no_oracle" / "bench.md").read_text()  # no paired column to explain
 
 
 def test_paired_comparison_counts_discordant_episodes_and_gives_the_exact_mcnemar_p():

@@ -15,8 +15,9 @@ Each scenario runs once (cached) and is reported by these tests:
   observation finite and inside ``observation_space``, the reward finite, ``cut`` and
   ``damaged`` never undone, and the berries' partition (``Probe.check_partition``): each berry
   in exactly one of *on its plant*, *in the container*, *in the punnet*, *on the ground*, *on
-  the gripper* (touching it outside the container: carried in the open fingers, say), or, for at most ``MAX_FLIGHT_TIME`` since it last was in one of them, *in flight*; right after a
-  cut sequence and at the end of an episode, no cut berry in flight;
+  the gripper* (touching it outside the container: carried in the open fingers, say), or, for
+  at most ``MAX_FLIGHT_TIME`` since it last was in one of them, *in flight*; right after a cut
+  sequence and at the end of an episode, no cut berry in flight;
 * bounds (``test_holds_the_speed_and_penetration_bounds``), checked every control period: no
   hanging berry faster than ``MAX_HANGING_SPEED``, no released (cut or torn) berry faster than
   ``MAX_FALLING_SPEED``, no gripper part deeper in a hanging fruit than ``MAX_PENETRATION``, in
