@@ -67,11 +67,53 @@ def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str |
         header += (f"\"{ORACLE_ROW}\" is `berry_env/oracle.py`, which reads the true poses of the target and its "
                    "peduncle: a reference for what perfect perception reaches, not a policy the device could run.\n\n")
     (out / "bench.md").write_text(header + table + "\n")
-    (out / "bench.json").write_text(json.dumps([{k: v for k, v in r.items() if k != "episodes_detail"}
-                                                for r in results], indent=2))
+    (out / "bench.json").write_text(json.dumps({"command": command, "episodes": episodes, "seed": seed,
+                                                "policies": [_portable_name(n) for n in names], "oracle": oracle,
+                                                "rows": results}, indent=1))
     _plot(results, out / "bench.png")
     print(header + table)
     return results
+
+
+def _portable_name(name: str) -> str:
+    """A policy as ``bench.json`` names it: a shipped zip by its file name, anything else as given."""
+    path = Path(name)
+    return path.name if path.suffix == ".zip" and path.resolve().parent == POLICY_DIR else name
+
+
+def check(reference: str | Path, workers: int = 2) -> list[str]:
+    """Run the bench that wrote ``reference`` (a ``bench.json``: same episodes, seeds and policies)
+    again on this machine, into a temporary folder, and compare it with the file row by row, field
+    by field and episode by episode (``episode_hash``).  Returns the differences as sentences; none
+    means this machine reproduces the committed table exactly (wall time aside)."""
+    import tempfile
+
+    ref = json.loads(Path(reference).read_text())
+    if not isinstance(ref, dict) or "rows" not in ref:
+        raise ValueError(f"{reference} is not a bench.json with per-episode records (run berry bench to write one)")
+    policies = [str(POLICY_DIR / p) if (POLICY_DIR / p).is_file() else p
+                for p in ref["policies"] if p not in ("baseline", "oracle")]
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = run(ref["episodes"], ref["seed"], workers, tmp, policies, ref["oracle"])
+    return compare_rows(json.loads(json.dumps(rows)), ref["rows"])
+
+
+def compare_rows(rows: list[dict], reference: list[dict]) -> list[str]:
+    """Every field of ``rows`` that differs from ``reference`` (two bench runs' rows), and every
+    episode whose record or ``episode_hash`` differs, as sentences."""
+    problems = []
+    if [(r["env_id"], r["policy"]) for r in rows] != [(r["env_id"], r["policy"]) for r in reference]:
+        return ["the two runs have other rows: " + str([(r["env_id"], r["policy"]) for r in rows])]
+    for r, ref in zip(rows, reference):
+        where = f"{r['env_id']} {r['policy']}"
+        for key in sorted(set(r) | set(ref)):
+            if key != "episodes_detail" and r.get(key) != ref.get(key):
+                problems.append(f"{where}: {key} is {r.get(key)!r}, the reference has {ref.get(key)!r}")
+        for e, e_ref in zip(r["episodes_detail"], ref["episodes_detail"]):
+            if e != e_ref:
+                fields = sorted(k for k in set(e) | set(e_ref) if e.get(k) != e_ref.get(k))
+                problems.append(f"{where}: episode of seed {e['seed']} differs in {', '.join(fields)}")
+    return problems
 
 
 def _plot(results: list[dict], path: Path) -> None:
@@ -112,6 +154,16 @@ def main(argv=None) -> int:
                         help="an SB3 zip to bench (repeatable); default: the shipped agents/policies/*.zip")
     parser.add_argument("--no-oracle", action="store_true",
                         help="leave out the privileged oracle's reference rows")
+    parser.add_argument("--check", metavar="BENCH_JSON", default=None,
+                        help="run the bench that wrote this bench.json again and report every difference "
+                             "(exit 1 if any): does this machine reproduce the committed table?")
     args = parser.parse_args(argv)
+    if args.check:
+        problems = check(args.check, args.workers)
+        for p in problems:
+            print(f"- {p}")
+        print(f"{args.check}: " + (f"{len(problems)} difference(s)" if problems else
+                                   "every row, field and episode reproduced on this machine"))
+        return 1 if problems else 0
     run(args.episodes, args.seed, args.workers, args.out, args.policy, oracle=not args.no_oracle)
     return 0

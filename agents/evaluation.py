@@ -34,6 +34,7 @@ import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
+from berry_env.fingerprint import EpisodeFingerprint
 
 BUILTIN_POLICIES = ("baseline", "random", "oracle")
 
@@ -212,18 +213,24 @@ class _Job:
 
 
 def run_episode(env, policy, seed: int) -> dict:
-    """One episode with ``reset(seed=seed)``; returns its record."""
+    """One episode with ``reset(seed=seed)``; returns its record, with ``episode_hash``: the
+    ``berry_env.fingerprint`` digest of everything the episode produced (observations, actions,
+    rewards, infos, the world's end state), equal on two machines exactly when the episode was."""
     if hasattr(policy, "seed"):
         policy.seed(seed)
     if hasattr(policy, "reset"):
         policy.reset(0)
+    fingerprint = EpisodeFingerprint()
     obs, info = env.reset(seed=seed)
+    fingerprint.reset(obs, info)
     state, start = None, np.ones((1,), dtype=bool)
     steps = 0
     while True:
         action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
         start = np.zeros((1,), dtype=bool)
-        obs, _, term, trunc, info = env.step(action)
+        fingerprint.action(action)
+        obs, reward, term, trunc, info = env.step(action)
+        fingerprint.step(obs, reward, term, trunc, info)
         steps += 1
         if term or trunc:
             break
@@ -241,6 +248,7 @@ def run_episode(env, policy, seed: int) -> dict:
         "time_per_berry_s": float(picking_time / picked) if picked else None,
         "total_time_per_berry_s": float(info["sim_time_s"] / picked) if picked else None,
         "steps": steps,
+        "episode_hash": fingerprint.finish(env),
     }
 
 

@@ -14,6 +14,7 @@ import enum
 import numpy as np
 
 from baselines.paper_controller import ControllerConfig, PaperController
+from berry_env import portable_math as pm
 from berry_env.berry.shape import BerryShape
 from berry_env.envs.pick_env import DEFAULT_OBS_SIZE, decode_observation
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
@@ -72,13 +73,13 @@ class HarvestController:
         start_dz = -(shape.length - shape.shoulder_depth) - START_BELOW - self.geometry.closed_tip_height
         if self.stage == Stage.DESCEND:
             err = np.array([0.0, 0.0, start_dz - disp[2]])
-            if np.hypot(*disp[:2]) < mm(5) or err[2] > -mm(3):
+            if pm.hypot(float(disp[0]), float(disp[1])) < mm(5) or err[2] > -mm(3):
                 self.stage = Stage.TRAVEL
             else:
                 return self._travel(action, err), state
         if self.stage == Stage.TRAVEL:
             err = np.array([-disp[0], -disp[1], start_dz - disp[2]])
-            if np.linalg.norm(err) < mm(3) and np.linalg.norm(o["mount_velocity"]) < 0.01:
+            if pm.norm(err) < mm(3) and pm.norm(o["mount_velocity"]) < 0.01:
                 self.stage = Stage.PICK
             else:
                 return self._travel(action, err), state

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.config import _load_yaml, config_dir, require_finite_numbers
 from berry_env.envs.pick_env import decode_observation
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
@@ -192,7 +193,7 @@ class PaperController:
         if st.phase == Phase.APPROACH:
             v[:2] = np.clip(-disp[:2] * 4.0, -self.action_scale, self.action_scale)
             servo_ready = abs(o["servo_angle"] - servo_target) < math.radians(1.0)
-            if servo_ready and np.hypot(*disp[:2]) < mm(c.centre_tolerance_mm):
+            if servo_ready and pm.hypot(float(disp[0]), float(disp[1])) < mm(c.centre_tolerance_mm):
                 self._enter(st, Phase.SEARCH)
         elif st.phase == Phase.SEARCH:
             v[:2] = np.clip(-disp[:2] * 4.0, -self.action_scale, self.action_scale)
@@ -220,7 +221,7 @@ class PaperController:
         elif st.phase == Phase.STEM:
             dz = st.target_z - disp[2]
             v[2] = float(np.clip(dz * c.z_gain_per_s, -self.action_scale, self.action_scale))
-            if abs(dz) < mm(c.z_tolerance_mm) and np.linalg.norm(o["mount_velocity"]) < 0.005:
+            if abs(dz) < mm(c.z_tolerance_mm) and pm.norm(o["mount_velocity"]) < 0.005:
                 cut = True
                 self._enter(st, Phase.CUT)
         else:

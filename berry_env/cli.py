@@ -19,6 +19,7 @@ import numpy as np
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from berry_env import portable_math as pm
     from berry_env.gripper import DEFAULT_GEOMETRY as G
     from berry_env.gripper import cutter_angle, finger_angle, opening_radius, servo_angle_for_opening
     from berry_env.perception import (
@@ -75,7 +76,7 @@ def _demo(args: argparse.Namespace) -> int:
         for az in G.ir_sensor_azimuths:
             u = np.array([math.cos(az), math.sin(az)])
             w = ring * u - np.array([cx, cy])
-            b, c = -2 * w @ u, w @ w - (section / 2) ** 2
+            b, c = -2 * pm.dot(w, u), pm.dot(w, w) - (section / 2) ** 2
             disc = b * b - 4 * c
             mdp.append((-b - math.sqrt(disc)) / 2 / math.sin(theta) if disc >= 0 else math.inf)
         counts = read_counts(np.array(mdp), 1.0, 0.0, 0.0, rng)
@@ -194,6 +195,8 @@ def _bench(args: argparse.Namespace) -> int:
         argv += ["--policy", p]
     if args.no_oracle:
         argv.append("--no-oracle")
+    if args.check:
+        argv += ["--check", args.check]
     return bench_main(argv)
 
 
@@ -261,6 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--out", default="results/bench")
     be.add_argument("--policy", action="append", default=None, help="SB3 zip(s) to bench instead of the shipped ones")
     be.add_argument("--no-oracle", action="store_true", help="leave out the privileged oracle's reference rows")
+    be.add_argument("--check", metavar="BENCH_JSON", default=None,
+                    help="run the bench that wrote BENCH_JSON again and report every difference (exit 1 if any)")
     be.set_defaults(func=_bench)
     tr = sub.add_parser("train", help="train an SB3 policy from a YAML config (configs/train/*.yaml)")
     tr.add_argument("--config", required=True)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.gripper.kinematics import servo_angle_for_opening
 from berry_env.units import mm
 
@@ -84,7 +85,7 @@ class OraclePolicy:
         w = self.env.unwrapped.world
         calyx, _ = w.fruit_pose(0)
         stem = w.stem_top(0) - calyx
-        point = calyx + stem * (self.stem_length / np.linalg.norm(stem))
+        point = calyx + stem * (self.stem_length / pm.norm(stem))
         return point - np.array([0.0, 0.0, w.geometry.cut_height])
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
@@ -104,7 +105,7 @@ class OraclePolicy:
             stop = np.array([aim[0], aim[1], calyx[2] - spec.shape.length - TIP_GAP - g.closed_tip_height])
             err = stop - w.mount_position()
             action[:3] = self._velocity_command(err)
-            there = np.linalg.norm(err) < _AT_HOLD
+            there = pm.norm(err) < _AT_HOLD
             action[3] = servo if there else -1.0
             action[4] = -1.0
             self._opened = there and w.servo_angle > phi_open - _CLOSED
@@ -118,7 +119,7 @@ class OraclePolicy:
                 action[:3] = (0.0, 0.0, -_BACKOFF_SPEED)
                 action[3], action[4] = servo, -1.0
                 return action, state
-        aligned = np.linalg.norm(err) < _TOLERANCE and np.linalg.norm(w.gripper.velocity) < _SETTLED_SPEED
+        aligned = pm.norm(err) < _TOLERANCE and pm.norm(w.gripper.velocity) < _SETTLED_SPEED
         self._closing = self._closing or aligned
         action[3] = -1.0 if self._closing else servo
         action[4] = 1.0 if (self._closing and aligned and w.servo_angle < _CLOSED) else -1.0
@@ -128,6 +129,6 @@ class OraclePolicy:
         """The mount's velocity action for a position error ``err`` [m] (P control, saturating; no
         rise while the sideways error exceeds ``RISE_LATERAL``)."""
         v = np.clip(err * _GAIN / self.env.unwrapped.world.mount_spec.search_speed, -1.0, 1.0)
-        if np.hypot(err[0], err[1]) > RISE_LATERAL:
+        if pm.hypot(float(err[0]), float(err[1])) > RISE_LATERAL:
             v[2] = min(v[2], 0.0)
         return v

@@ -19,7 +19,7 @@ Each scenario runs once (cached) and is reported by these tests:
   at most ``MAX_FLIGHT_TIME`` since it last was in one of them, *in flight*; right after a cut
   sequence and at the end of an episode, no cut berry in flight;
 * bounds (``test_holds_the_speed_and_penetration_bounds``), checked every control period: no
-  hanging berry faster than ``MAX_HANGING_SPEED``, no released (cut or torn) berry faster than
+  hanging berry faster than ``hanging_speed_bound`` allows, no released (cut or torn) berry faster than
   ``MAX_FALLING_SPEED``, no gripper part deeper in a hanging fruit than ``MAX_PENETRATION``, in
   a cut one than ``MAX_DROP_PENETRATION``, in a torn one than ``MAX_TORN_PENETRATION``;
 * peduncles (``test_peduncles_hold_or_tear_and_a_torn_berry_is_damaged``): no hanging berry's
@@ -28,7 +28,8 @@ Each scenario runs once (cached) and is reported by these tests:
   every torn berry counted as damaged.
 
 Run as a script (``python tests/test_physics_fuzz.py``) to print the worst values of every
-scenario next to the bounds, and the violations.
+scenario next to the bounds, and the violations; ``benchmarks/physics_fuzz.py`` runs every scenario
+over more seeds (16 unless told) and prints each worst value as a share of its bound.
 """
 
 from __future__ import annotations
@@ -52,19 +53,42 @@ from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 from berry_env.sim.world import GRAVITY, SETTLE_TIME
 
 # ---------------------------------------------------------------------------- bounds
-MAX_HANGING_SPEED = 1.0
-"""[m/s] a berry still on its plant never moves faster (the bound of ``benchmarks/env_speed.py``).
-What moves a hanging berry is the gripper: the mount at most 0.5 m/s (Harvest's fast
-travel; 0.1 m/s searching), a finger tip at most ``FINGER_TIP_SPEED`` (0.6 m/s).  A berry
-struck by a part moving at v leaves it at no more than 2 v (an elastic bounce; Bullet's
-contacts have no restitution, so ~v); 1 m/s is twice the fastest mount.  Faster means the
-solver has put energy into the berry."""
+MAX_PUSHED_SPEED = 1.0
+"""[m/s] the most the gripper can give a hanging berry by striking it.  What moves a hanging berry
+is the gripper: the mount at most 0.5 m/s (Harvest's fast travel; 0.1 m/s searching), a finger tip
+at most ``FINGER_TIP_SPEED`` (0.6 m/s).  A berry struck by a part moving at v leaves it at no more
+than 2 v (an elastic bounce; Bullet's contacts have no restitution, so ~v); 1 m/s is twice the
+fastest mount."""
+
+
+def hanging_speed_bound(drop):
+    """[m/s] the fastest a hanging berry may move when its centre of mass is ``drop`` [m] below the
+    highest it has been this episode: its kinetic energy per kg at most what a strike gives,
+    MAX_PUSHED_SPEED² / 2, plus what gravity gave it since, g x drop (damping only takes energy
+    out).  Faster means the solver has put energy into the berry.
+
+    Gravity is in the bound because the gripper lifts berries: in seed 0 of
+    ``full_speed_into_cluster`` on PickDense-v0 (measured per 1/120 s physics step) berry 2 (25.4 g,
+    peduncle 70.7 mm) was pushed up the gutter's front face by the rising gripper, its centre of
+    mass from 0.837 to 0.964 m (44 mm above its truss point: 31.6 mJ); freed by the sideways
+    motion it swung down touching nothing, its peduncle taut at 0.01-0.35 N, its energy over rest
+    falling from 11.3 to 1.5 mJ (damping), to 1.21 m/s, under the 1.48 m/s of a lossless fall.  A
+    flat 1 m/s bound would call that an error of the solver; it is a pendulum.  Where the solver
+    does put energy in is a squeeze: in seed 5 of ``full_speed_cut_inside`` on PickDense-v0 a 5.4 g
+    berry between resting fingers (under 1 mm/s), 2.5-4.0 mm inside three of them, left at 0.82 m/s:
+    Bullet pushes a multibody out of a contact at ``SimSpec.contact_erp`` x depth per physics step
+    (0.38 m/s at 4 mm per contact), and its split impulse, which would not, acts between
+    maximal-coordinate bodies only (two overlapping spheres: 0.239 m/s with and without it as
+    multibodies, 0.000 m/s with it as rigid bodies), while the gripper is a multibody.  That
+    squeeze stays under this bound (``test_every_bound_holds_with_a_margin``)."""
+    return np.sqrt(MAX_PUSHED_SPEED**2 + 2.0 * GRAVITY * np.maximum(drop, 0.0))
+
 
 MAX_FALL_HEIGHT = GUTTER_UNDERSIDE + GUTTER_DEPTH
 """[m] the highest a berry can fall from: the gutter's top, 1.0 m.  Every berry hangs below
 the gutter's underside, and the gripper's workspace ends below 0.95 m."""
 
-MAX_FALLING_SPEED = math.sqrt(2.0 * GRAVITY * MAX_FALL_HEIGHT) + MAX_HANGING_SPEED
+MAX_FALLING_SPEED = math.sqrt(2.0 * GRAVITY * MAX_FALL_HEIGHT) + MAX_PUSHED_SPEED
 """[m/s] a cut berry never moves faster: a free fall from ``MAX_FALL_HEIGHT`` to the ground
 (sqrt(2 g h) = 4.43 m/s, air and damping ignored) starting at the speed of the fastest
 hanging berry or mount (1 m/s): 5.43 m/s.  Faster means a collision gave it energy."""
@@ -126,7 +150,24 @@ HARVEST_STEPS = 300
 """[-] env steps of a random Harvest run (a sixth of its time limit: several cut and empty
 sequences, each inside one step)."""
 
-SEEDS = (0, 1, 2, 3)
+SEEDS = tuple(range(16))
+"""The seeds every scenario runs (``benchmarks/physics_fuzz.py --seeds N`` runs more)."""
+
+MARGIN_SHARE = 0.85
+"""[-] over ``SEEDS``, every worst value of a scenario is at most this share of its bound (a margin
+of 15 %): a bound that holds only on the edge would break on the next seed.  Measured with
+``python benchmarks/physics_fuzz.py --seeds 16``: the largest share is 80 %, a hanging berry squeezed
+out of the fingers in ``full_speed_cut_inside`` on PickDense-v0 (see ``hanging_speed_bound``)."""
+
+BOUNDS = {
+    "hanging_speed_share": (1.0, 100.0, "% of hanging_speed_bound"),
+    "falling_speed": (MAX_FALLING_SPEED, 1.0, "m/s"),
+    "penetration_hanging": (MAX_PENETRATION, 1e3, "mm"),
+    "penetration_cut": (MAX_DROP_PENETRATION, 1e3, "mm"),
+    "penetration_torn": (MAX_TORN_PENETRATION, 1e3, "mm"),
+    "flight_time": (MAX_FLIGHT_TIME, 1.0, "s"),
+}
+"""The bounded worst values of a ``Result``: attribute -> (bound in SI units, display scale, display unit)."""
 PICK_FUZZ_ENVS = ("berry_env/PickCluster-v0", "berry_env/PickDense-v0")
 
 
@@ -136,6 +177,8 @@ class Result:
     """Worst values seen in a scenario (SI units), where they were, and the bound violations."""
 
     hanging_speed: float = 0.0
+    hanging_speed_share: float = 0.0
+    """the worst of a hanging berry's speed over its ``hanging_speed_bound``"""
     falling_speed: float = 0.0
     penetration_hanging: float = 0.0
     penetration_cut: float = 0.0
@@ -152,7 +195,7 @@ class Result:
     extra: list = field(default_factory=list)
 
     def summary(self) -> str:
-        return (f"worst: hanging {self.hanging_speed:.3f} m/s, cut {self.falling_speed:.3f} m/s, penetration "
+        return (f"worst: hanging {self.hanging_speed:.3f} m/s ({self.hanging_speed_share:.0%} of its bound), cut {self.falling_speed:.3f} m/s, penetration "
                 f"hanging {self.penetration_hanging * 1e3:.2f} mm, cut {self.penetration_cut * 1e3:.2f} mm, "
                 f"torn {self.penetration_torn * 1e3:.2f} mm, in flight {self.flight_time:.2f} s, "
                 f"peduncle stretched {self.stem_stretch * 1e3:.1f} mm; "
@@ -175,6 +218,7 @@ class Probe:
         self.result = Result()
         self.n_violations = 0
         self._since: dict[int, float] = {}
+        self._peak_z = np.zeros(0)
         self._last_cut = self._last_torn = self._last_damaged = np.zeros(0, dtype=bool)
         world = self.world
         if callable(getattr(world, "_check_stems", None)):  # BerryWorld.step's last check of a period
@@ -206,6 +250,7 @@ class Probe:
         self._last_cut = np.zeros(n, dtype=bool)
         self._last_torn = np.zeros(n, dtype=bool)
         self._last_damaged = np.zeros(n, dtype=bool)
+        self._peak_z = np.full(n, -np.inf)  # [m] each hanging berry's highest centre of mass this episode
 
     def _violation(self, i: int, message: str) -> None:
         """A bound exceeded by berry i."""
@@ -237,14 +282,25 @@ class Probe:
                 f"truss than its peduncle is long (it tears beyond {TEAR_STRETCH * 1e3:.0f} mm)")
         speeds = w.fruit_speeds()
         assert np.all(np.isfinite(speeds)), f"{self.context()} berry speeds not finite: {speeds}"
-        for label, mask, bound, key in (("hanging", attached, MAX_HANGING_SPEED, "hanging_speed"),
-                                        ("released", ~attached, MAX_FALLING_SPEED, "falling_speed")):
+        com_z = np.array([c.getBasePositionAndOrientation(b.uid)[0][2] for b in w.berries])
+        if self._peak_z.shape != com_z.shape:  # periods of a reset, before begin_episode
+            self._peak_z = com_z.copy()
+        self._peak_z = np.where(attached, np.maximum(self._peak_z, com_z), self._peak_z)
+        bounds = np.where(attached, hanging_speed_bound(self._peak_z - com_z), MAX_FALLING_SPEED)
+        for label, mask, key in (("hanging", attached, "hanging_speed"), ("released", ~attached, "falling_speed")):
             if mask.any():
                 i = int(np.flatnonzero(mask)[np.argmax(speeds[mask])])
                 self._record(key, float(speeds[i]), f"berry {i}")
-                if speeds[i] > bound:
-                    self._violation(i, f"{label} berry {i} moves at {speeds[i]:.3f} m/s > {bound:.3f} m/s "
-                                    f"(calyx at {np.round(w.fruit_states()[0][i], 4).tolist()} m)")
+                share = speeds / bounds
+                j = int(np.flatnonzero(mask)[np.argmax(share[mask])])
+                if label == "hanging":
+                    self._record("hanging_speed_share", float(share[j]),
+                                 f"berry {j} at {speeds[j]:.3f} m/s, {(self._peak_z[j] - com_z[j]) * 1e3:.0f} mm "
+                                 "below its highest")
+                if share[j] > 1.0:
+                    self._violation(j, f"{label} berry {j} moves at {speeds[j]:.3f} m/s > {bounds[j]:.3f} m/s "
+                                    f"(calyx at {np.round(w.fruit_states()[0][j], 4).tolist()} m, its centre of "
+                                    f"mass {(self._peak_z[j] - com_z[j]) * 1e3:.1f} mm below its highest)")
         kinds = np.where(attached, "hanging", np.where(w.state.torn, "torn", "cut"))
         deepest = {k: (0.0, None) for k in ("hanging", "cut", "torn")}
         for ct in c.getContactPoints(bodyA=w.gripper.uid):
@@ -568,13 +624,15 @@ def run_harvest_overfull(capacity: int = 2, seeds=SEEDS) -> Result:
 
 # ---------------------------------------------------------------------------- scenarios
 SCENARIOS = {
-    **{f"{name} {env_id.split('/')[1]}": (lambda name=name, env_id=env_id: run_pick(name, env_id))
+    **{f"{name} {env_id.split('/')[1]}": (lambda seeds=SEEDS, name=name, env_id=env_id: run_pick(name, env_id, seeds))
        for name in PICK_POLICIES for env_id in PICK_FUZZ_ENVS},
-    **{f"cut_with_nothing_inside {env_id.split('/')[1]}": (lambda env_id=env_id: run_cut_with_nothing_inside(env_id))
+    **{f"cut_with_nothing_inside {env_id.split('/')[1]}":
+       (lambda seeds=SEEDS, env_id=env_id: run_cut_with_nothing_inside(env_id, seeds))
        for env_id in (*PICK_FUZZ_ENVS, berry_env.HARVEST_ENV_ID)},
-    "harvest_random Harvest-v0": run_harvest_random,
-    "harvest_overfull Harvest-v0": run_harvest_overfull,
+    "harvest_random Harvest-v0": lambda seeds=SEEDS: run_harvest_random(seeds),
+    "harvest_overfull Harvest-v0": lambda seeds=SEEDS: run_harvest_overfull(seeds=seeds),
 }
+"""Every scenario by name: a function of the seeds to run (``SEEDS`` unless told) returning its ``Result``."""
 
 _results: dict[str, Result | BaseException] = {}
 
@@ -611,11 +669,27 @@ def test_holds_the_speed_and_penetration_bounds(scenario):
     assert not result.violations, "\n".join([result.summary(), *result.violations])
 
 
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
+def test_every_bound_holds_with_a_margin(scenario):
+    """Each worst value of the scenario over ``SEEDS`` is at most ``MARGIN_SHARE`` of its bound."""
+    try:
+        result = scenario_result(scenario)
+    except AssertionError:
+        pytest.skip("the scenario broke an invariant: see test_stays_finite_in_the_world_and_the_counts_add_up")
+    over = {key: getattr(result, key) / bound for key, (bound, _, _) in BOUNDS.items()
+            if getattr(result, key) > MARGIN_SHARE * bound}
+    assert not over, (f"worst values over {MARGIN_SHARE:.0%} of their bound: "
+                      + ", ".join(f"{k} at {v:.0%} ({result.where.get(k)})" for k, v in over.items()))
+
+
 def test_peduncles_hold_or_tear_and_a_torn_berry_is_damaged():
     """The probe asserts at every period that no hanging berry's peduncle is pulled beyond the
-    tear stretch and that every torn berry is damaged; here: the gentle scenarios tear nothing,
-    and driving at full speed through a cluster does tear peduncles (so the tearing is exercised)."""
-    gentle = [n for n in SCENARIOS if n.startswith(("uniform_random", "held_random", "cut_with_nothing"))]
+    tear stretch and that every torn berry is damaged; here: the gentle scenarios (random jitter that
+    goes nowhere, cutting with nothing inside) tear nothing, and driving at full speed through a
+    cluster does tear peduncles (so the tearing is exercised).  ``held_random``, which holds a
+    random course into the cluster for up to 20 steps (100 mm), is not gentle: over the 16 seeds it
+    tears one peduncle on PickDense-v0 (seed 12)."""
+    gentle = [n for n in SCENARIOS if n.startswith(("uniform_random", "cut_with_nothing"))]
     for name in gentle:
         assert scenario_result(name).torn == 0, f"{name}: {scenario_result(name).summary()}"
     rough = [n for n in SCENARIOS if n.startswith("full_speed_into_cluster")]
@@ -624,7 +698,7 @@ def test_peduncles_hold_or_tear_and_a_torn_berry_is_damaged():
 
 # ---------------------------------------------------------------------------- report
 def _report() -> None:
-    print(f"bounds: hanging {MAX_HANGING_SPEED:.2f} m/s, cut {MAX_FALLING_SPEED:.2f} m/s, penetration hanging "
+    print(f"bounds: hanging sqrt({MAX_PUSHED_SPEED:.2f}² + 2 g drop) m/s, cut {MAX_FALLING_SPEED:.2f} m/s, penetration hanging "
           f"{MAX_PENETRATION * 1e3:.1f} mm, cut {MAX_DROP_PENETRATION * 1e3:.1f} mm, torn "
           f"{MAX_TORN_PENETRATION * 1e3:.1f} mm, flight {MAX_FLIGHT_TIME:.2f} s, peduncle tears beyond "
           f"{TEAR_STRETCH * 1e3:.1f} mm")

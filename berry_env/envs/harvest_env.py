@@ -35,6 +35,7 @@ import numpy as np
 from gymnasium import spaces
 
 from berry_env import config as cfgmod
+from berry_env import portable_math as pm
 from berry_env.envs.pick_env import CUT_THRESHOLD, DEFAULT_OBS_SIZE, BerryPickEnv
 from berry_env.sim.scene import sample_scene, scene_capacity
 from berry_env.sim.world import PUNNET_CENTRE, Detection
@@ -146,7 +147,7 @@ class HarvestEnv(BerryPickEnv):
                 pos = w.mount_position()
                 goal = np.array([pos[0], pos[1], target[2]]) if stage == "down" else target
                 err = goal - pos
-                if np.linalg.norm(err) < 0.003 and np.linalg.norm(w.gripper.velocity) < 0.02:
+                if pm.norm(err) < 0.003 and pm.norm(w.gripper.velocity) < 0.02:
                     break
                 v = np.clip(err * 4.0, -self.mount_spec.travel_speed, self.mount_spec.travel_speed)
                 w.gripper.command(v, 0.0)

@@ -59,6 +59,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from berry_env import config as cfgmod
+from berry_env import portable_math as pm
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import cable_length
 from berry_env.perception.ir_sensor import DEFAULT_IR_SPEC, IRSensorSpec
@@ -434,7 +435,7 @@ class BerryPickEnv(gym.Env, EzPickle):
         extra[3] = w.berries[0].spec.shoulder_diameter / DIAMETER_SCALE
         extra[4:7] = np.where(np.isfinite(self._ir_dist), self._ir_dist / BEAM_SCALE, 1.0)
         rel = w.fruit_states()[2] - pos
-        nearest = 1 + np.argsort(np.linalg.norm(rel[1:], axis=1), kind="stable")[:3]
+        nearest = 1 + np.argsort(pm.norm(rel[1:]), kind="stable")[:3]
         for k, i in enumerate(nearest):
             extra[7 + 3 * k : 10 + 3 * k] = rel[i] / DISPLACEMENT_SCALE
         ring = inside_ring_all(w)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.units import to_deg, to_mm
 
@@ -45,10 +46,10 @@ def cable_length(phi, geometry: GripperGeometry = DEFAULT_GEOMETRY):
     """D = |P'M| [m], the servo-side finger-cable length at servo angle phi [rad] (Eq. 1-2)."""
     phi_arr = _as_array(phi, "phi")
     psi = phi_arr - geometry.servo_horn_angle
-    px = geometry.servo_horn_radius * np.cos(psi)
-    py = geometry.servo_horn_radius * np.sin(psi)
+    px = geometry.servo_horn_radius * pm.cos(psi)
+    py = geometry.servo_horn_radius * pm.sin(psi)
     mx, my = geometry.cable_guide
-    return _out(np.hypot(px - mx, py - my), phi)
+    return _out(pm.hypot(px - mx, py - my), phi)
 
 
 def finger_angle(phi, geometry: GripperGeometry = DEFAULT_GEOMETRY):
@@ -71,7 +72,7 @@ def opening_radius(phi, geometry: GripperGeometry = DEFAULT_GEOMETRY):
     r = R - l_fin cos(theta); 0 at phi <= 0, r_max (40 mm) at phi_max (28.3 deg).
     """
     theta = np.asarray(finger_angle(phi, geometry))
-    r = geometry.joint_circle_radius - geometry.finger_length * np.cos(theta)
+    r = geometry.joint_circle_radius - geometry.finger_length * pm.cos(theta)
     # the closed tips meet on the axis: remove the 1e-17 m round-off left by acos/cos
     r = np.where(np.asarray(phi) > 0.0, np.maximum(r, 0.0), 0.0)
     return _out(r, phi)
@@ -81,7 +82,7 @@ def finger_angle_for_opening(r, geometry: GripperGeometry = DEFAULT_GEOMETRY):
     """theta [rad] that gives opening radius r [m] (Eq. 4 inverted)."""
     r_arr = _as_array(r, "opening radius r")
     _check_opening(r_arr, geometry)
-    theta = np.arccos((geometry.joint_circle_radius - r_arr) / geometry.finger_length)
+    theta = pm.arccos((geometry.joint_circle_radius - r_arr) / geometry.finger_length)
     return _out(theta, r)
 
 
@@ -105,14 +106,14 @@ def servo_angle_for_opening(r, geometry: GripperGeometry = DEFAULT_GEOMETRY):
     r_arr = _as_array(r, "opening radius r")
     _check_opening(r_arr, geometry)
     r_arr = np.clip(r_arr, 0.0, geometry.max_opening_radius)  # only the round-off tolerance above
-    theta = np.arccos((geometry.joint_circle_radius - r_arr) / geometry.finger_length)
+    theta = pm.arccos((geometry.joint_circle_radius - r_arr) / geometry.finger_length)
     d = geometry.cable_rest_length + geometry.finger_pulley_radius * (theta - geometry.closed_finger_angle)
     mx, my = geometry.cable_guide
-    m_norm = np.hypot(mx, my)
-    mu = np.arctan2(my, mx)
+    m_norm = pm.hypot(mx, my)
+    mu = pm.arctan2(my, mx)
     r1 = geometry.servo_horn_radius
     cos_arg = np.clip((r1**2 + m_norm**2 - d**2) / (2.0 * r1 * m_norm), -1.0, 1.0)
-    spread = np.arccos(cos_arg)
+    spread = pm.arccos(cos_arg)
     candidates = np.stack([mu + spread, mu - spread]) + geometry.servo_horn_angle
     candidates = (candidates + np.pi) % (2.0 * np.pi) - np.pi
     # the working branch is the one that gives phi = 0 for r = 0
@@ -124,11 +125,11 @@ def servo_angle_for_opening(r, geometry: GripperGeometry = DEFAULT_GEOMETRY):
 def _branch_error(geometry: GripperGeometry) -> np.ndarray:
     """|phi(r=0)| on each of the two circle-intersection branches, used to pick the working one."""
     mx, my = geometry.cable_guide
-    m_norm = np.hypot(mx, my)
-    mu = np.arctan2(my, mx)
+    m_norm = pm.hypot(mx, my)
+    mu = pm.arctan2(my, mx)
     r1 = geometry.servo_horn_radius
     d = geometry.cable_rest_length
-    spread = np.arccos(np.clip((r1**2 + m_norm**2 - d**2) / (2.0 * r1 * m_norm), -1.0, 1.0))
+    spread = pm.arccos(np.clip((r1**2 + m_norm**2 - d**2) / (2.0 * r1 * m_norm), -1.0, 1.0))
     cands = np.array([mu + spread, mu - spread]) + geometry.servo_horn_angle
     cands = (cands + np.pi) % (2.0 * np.pi) - np.pi
     return np.abs(cands)

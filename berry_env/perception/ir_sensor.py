@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.units import mm, to_mm
 
 REFLECTANCE = {
@@ -129,7 +130,7 @@ def relative_response(distance, spec: IRSensorSpec = DEFAULT_IR_SPEC):
     m = spec.falloff_exponent
     k = 2.0 / (m - 2.0)
     x = np.where(d == np.inf, 0.0, d) / spec.peak_distance  # x = 0 gives 0: nothing hit, no signal
-    out = x**2 * (1.0 + k) / (1.0 + k * x**m)
+    out = x**2 * (1.0 + k) / (1.0 + k * pm.power(x, m))
     return float(out) if np.ndim(distance) == 0 else out
 
 
@@ -245,7 +246,7 @@ class IRCalibration:
     @classmethod
     def ideal(cls, spec: IRSensorSpec = DEFAULT_IR_SPEC, points: int = 60) -> IRCalibration:
         """The noise-free calibration of the model itself, on a berry target."""
-        d = np.geomspace(spec.min_range, spec.max_range, points)
+        d = pm.geomspace(spec.min_range, spec.max_range, points)
         return cls(tuple(d.tolist()), tuple(np.asarray(reflected_signal(d, 1.0, spec)).tolist()))
 
     @classmethod
@@ -259,7 +260,7 @@ class IRCalibration:
     ) -> IRCalibration:
         """Simulate the paper's calibration test: a berry held at known distances, filtered
         readings averaged at each (Fig. 5b), and the table built from the means."""
-        d = np.geomspace(spec.min_range, spec.max_range, points)
+        d = pm.geomspace(spec.min_range, spec.max_range, points)
         means = np.empty_like(d)
         for i, di in enumerate(d):
             samples = read_counts(np.full(samples_per_point, di), 1.0, ambient, ambient, rng, True, spec)
@@ -282,10 +283,9 @@ class IRCalibration:
         v = np.asarray(reading, dtype=float)
         if np.any(np.isnan(v)):
             raise ValueError(f"IR reading must not be NaN, got {reading!r}")
-        table_v = np.log(np.asarray(self.readings)[::-1])
+        table_v = pm.log(np.asarray(self.readings)[::-1])
         table_d = np.asarray(self.distances)[::-1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            logv = np.log(np.maximum(v, 1e-300))
+        logv = pm.log(np.maximum(v, 1e-300))
         out = np.interp(logv, table_v, table_d)
         out = np.where(v < self.min_reading, np.inf, out)
         return float(out) if np.ndim(reading) == 0 else out

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.berry.shape import BerryShape
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 
@@ -28,7 +29,7 @@ def section_height(mdp1, theta, geometry: GripperGeometry = DEFAULT_GEOMETRY):
     mdp1 = np.asarray(mdp1, dtype=float)
     if np.any(~np.isfinite(mdp1)) or np.any(mdp1 < 0):
         raise ValueError(f"section_height: beam distance mdp1 must be a finite number >= 0 m, got {mdp1!r}")
-    out = geometry.ir_mount_distance * np.sin(theta) - mdp1 * np.cos(theta)
+    out = geometry.ir_mount_distance * pm.sin(theta) - mdp1 * pm.cos(theta)
     return float(out) if np.ndim(out) == 0 else out
 
 

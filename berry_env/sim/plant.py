@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.berry.shape import BerryShape
 from berry_env.sim.specs import MaterialSpec
 
@@ -98,15 +99,15 @@ class LeafSpec:
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Quaternion (x, y, z, w) turning unit vector a onto unit vector b.
 
-    Written out for speed (it runs for every berry placed), with NumPy's own dot products,
-    so the result is bit for bit that of ``np.linalg.norm``, ``np.cross`` and ``np.clip``."""
-    a = a / math.sqrt(float(a.dot(a)))
-    b = b / math.sqrt(float(b.dot(b)))
+    Written out for speed (it runs for every berry placed), with the CPU-independent dot
+    products of ``portable_math``."""
+    a = a / pm.norm(a)
+    b = b / pm.norm(b)
     a0, a1, a2 = (float(v) for v in a)
     b0, b1, b2 = (float(v) for v in b)
     axis = np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-    s = math.sqrt(float(axis.dot(axis)))
-    cos = min(max(float(a @ b), -1.0), 1.0)
+    s = pm.norm(axis)
+    cos = min(max(pm.dot(a, b), -1.0), 1.0)
     if s < 1e-12:
         if cos > 0:
             return np.array([0.0, 0.0, 0.0, 1.0])

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.berry.shape import BerryShape
 from berry_env.sim.plant import BerrySpec, LeafSpec
 from berry_env.units import MM_PER_M, deg, mm
@@ -122,11 +123,11 @@ class _Candidates:
         # two spheres covering each fruit at its start pose, sphere j of candidate i in column j n + i
         # of rows x, y, z (the centre, at depth diameter * _SPHERE_DEPTHS below the calyx along the
         # fruit axis), radius, top (z + radius) [m]
-        sin_tilt = np.sin(self.tilt)
+        sin_tilt = pm.sin(self.tilt)
         up_axis = np.empty((3, n))  # minus the fruit axis
-        np.multiply(sin_tilt, np.cos(self.tilt_azimuth), out=up_axis[0])
-        np.multiply(sin_tilt, np.sin(self.tilt_azimuth), out=up_axis[1])
-        np.cos(self.tilt, out=up_axis[2])
+        np.multiply(sin_tilt, pm.cos(self.tilt_azimuth), out=up_axis[0])
+        np.multiply(sin_tilt, pm.sin(self.tilt_azimuth), out=up_axis[1])
+        up_axis[2] = pm.cos(self.tilt)
         spheres = np.empty((5, 2, n))
         np.subtract(self.calyx[:, None], up_axis[:, None] * (_SPHERE_DEPTHS[:, None] * self.diameter), out=spheres[:3])
         np.multiply(_SPHERE_RADII[:, None], self.diameter, out=spheres[3])
@@ -181,30 +182,30 @@ class _Occupancy:
         hit = _distance(c[:3, None] - placed[:3]) < c[3] + placed[3] + _CLEARANCE
         # another berry's peduncle through this fruit: (m, 2n)
         d = c[:2, None] - stems[:2]
-        hit[:m] |= (c[4] > stems[2]) & (np.hypot(d[0], d[1]) < c[3] + stems[3])
+        hit[:m] |= (c[4] > stems[2]) & (pm.hypot(d[0], d[1]) < c[3] + stems[3])
         # this berry's peduncle through another fruit: (2m, n), marked on the candidate's first sphere
         d = placed[:2] - cand.calyx[:2, None]
-        hit[:, :n] |= (placed[4] > cand.calyx[2]) & (np.hypot(d[0], d[1]) < placed[3] + cand.stem_diameter + _CLEARANCE)
+        hit[:, :n] |= (placed[4] > cand.calyx[2]) & (pm.hypot(d[0], d[1]) < placed[3] + cand.stem_diameter + _CLEARANCE)
         return ~hit.reshape(2 * m, 2, n).any(axis=(0, 1))
 
     def leaves_fit(self, centre: np.ndarray, size: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """Which candidate leaves (centres (3, n), sizes (n,), unit normals (n, 3)) cross no fruit and no peduncle."""
         m = self.count
         placed, stems = self.spheres[:, :2 * m], self.stems[:, :m]
-        half_diag = np.hypot(size / 2.0, 0.4 * size)[:, None]
+        half_diag = pm.hypot(size / 2.0, 0.4 * size)[:, None]
         off = np.subtract(placed[:3].T, centre.T[:, None], order="C")  # (n, 2m, 3)
-        across = np.einsum("nmk,nk->nm", off, normal)
+        across = pm.dot(off, normal[:, None, :])  # (n, 2m)
         off -= across[..., None] * normal[:, None]
         along = _distance(off.transpose(2, 0, 1))
         hit = (np.abs(across) < placed[3] + _CLEARANCE) & (along < half_diag + placed[3])
-        horiz = np.hypot(stems[0] - centre[0, :, None], stems[1] - centre[1, :, None])  # (n, m)
+        horiz = pm.hypot(stems[0] - centre[0, :, None], stems[1] - centre[1, :, None])  # (n, m)
         hit[:, :m] |= (stems[2] < centre[2, :, None] + half_diag) & (horiz < half_diag)
         return ~hit.any(axis=1)
 
 
 def _leaf_normals(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """(n, 3) plate normals (the rotated z axis) of roll-pitch-yaw angles [rad]."""
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    cr, sr, cp, sp, cy, sy = pm.cos(roll), pm.sin(roll), pm.cos(pitch), pm.sin(pitch), pm.cos(yaw), pm.sin(yaw)
     normal = np.empty((len(roll), 3))
     np.add(cy * sp * cr, sy * sr, out=normal[:, 0])
     np.subtract(sy * sp * cr, cy * sr, out=normal[:, 1])
@@ -216,8 +217,8 @@ def _points_around(x0: float, dist: np.ndarray, ang: np.ndarray) -> np.ndarray:
     """(3, n) points [m]: x, y at horizontal distance ``dist`` from (x0, 0) towards ``ang`` [rad]; z left
     for the caller to fill."""
     out = np.empty((3, len(dist)))
-    np.add(x0, dist * np.cos(ang), out=out[0])
-    np.multiply(dist, np.sin(ang), out=out[1])
+    np.add(x0, dist * pm.cos(ang), out=out[0])
+    np.multiply(dist, pm.sin(ang), out=out[1])
     return out
 
 

@@ -168,11 +168,27 @@ class MaterialSpec:
     18 mm such stretches reach in 20 of the paper controller's PickDense episodes (measured),
     half the 50 mm shortest peduncle."""
 
+    landing_stiffness: float = 1000.0
+    """[N/m] contact stiffness of the ground and the punnet, where released berries land (Bullet's
+    ``contactStiffness``, with ``landing_damping``).  Ours: soil, mulch and a punnet of berries give
+    way; at 1000 N/m the heaviest berry's weight (25 g) sinks it 0.25 mm.  Bullet's default rigid
+    contact instead pushes a landing berry out of its penetration at ``SimSpec.contact_erp`` x depth
+    per physics step, which returns it upwards: in seed 12 of the fuzz test's
+    ``full_speed_into_cluster`` on PickDense-v0 a torn berry hit the ground at 2.47 m/s and rose
+    again at 1.30 m/s, 0.15 m high (a coefficient of restitution of 0.53, with Bullet's restitution
+    at 0), and was counted nowhere for 0.95 s of the 1.05 s the test allows in flight."""
+
+    landing_damping: float = 40.0
+    """[N s/m] contact damping of the ground and the punnet.  Ours: four times the critical damping
+    2 sqrt(k m) of the heaviest berry (25 g) on ``landing_stiffness``, so that no berry rebounds
+    (overdamped); the berry of seed 12 above then stays on the ground from its first contact."""
+
     def __post_init__(self) -> None:
         _check_positive(
             self,
             ("berry_density", "min_link_inertia", "leaf_mass", "leaf_thickness",
-             "leaf_holding_force", "stem_damping", "friction", "stem_holding_force", "stem_tear_stretch"),
+             "leaf_holding_force", "stem_damping", "friction", "stem_holding_force", "stem_tear_stretch",
+             "landing_stiffness", "landing_damping"),
         )
 
 

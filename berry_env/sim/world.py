@@ -30,6 +30,7 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
+from berry_env import portable_math as pm
 from berry_env.berry.shape import BerryShape
 from berry_env.gripper.geometry import GripperGeometry
 from berry_env.perception.ir_sensor import REFLECTANCE, AmbientLight, IRCalibration, IRSensorSpec, read_counts
@@ -85,6 +86,11 @@ berries.  Ours."""
 PUNNET_SIZE = (0.18, 0.12, 0.05)
 """[m] inside length, width and depth of the punnet: a 500 g retail punnet.  Ours."""
 
+_PUNNET_FLOOR_DEPTH = 0.03
+"""[m] how far the punnet floor's collision box reaches below the floor's top (the tray it stands
+on).  Ours: with the 3 mm floor alone, in seed 2 of the Harvest controller's row a berry pressed
+down by the berries emptied onto it passed through the floor at 1.3 m/s and fell 0.55 m to the
+ground; 30 mm is three physics steps of a berry falling from the container into the punnet."""
 FINGER_SETTLE_TIME = 0.1
 """[s] pause with the fingers closed before the cutter runs."""
 
@@ -163,6 +169,10 @@ def _create_punnet(c, visual: bool) -> int:
         vis = c.createVisualShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs, visualFramePositions=poss,
                                        rgbaColors=[[0.2, 0.4, 0.8, 1.0]] * 5)
         return c.createMultiBody(0.0, -1, vis, list(PUNNET_CENTRE))
+    # the floor's collision box reaches _PUNNET_FLOOR_DEPTH below its top, so that berries pressed
+    # onto it by the ones falling in after them cannot pass through it (as through a 3 mm plate)
+    halfs[0] = [lx / 2, ly / 2, (t + _PUNNET_FLOOR_DEPTH) / 2]
+    poss[0] = [0, 0, (t - _PUNNET_FLOOR_DEPTH) / 2]
     col = c.createCollisionShapeArray(shapeTypes=[c.GEOM_BOX] * 5, halfExtents=halfs, collisionFramePositions=poss)
     uid = c.createMultiBody(0.0, col, -1, list(PUNNET_CENTRE))
     c.setCollisionFilterGroupMask(uid, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
@@ -358,6 +368,10 @@ class BerryWorld:
         # gripper multibody (which never comes near it) cost 60 % of every step in Bullet 3.2.7
         # (measured in benchmarks/env_speed.py's history; cause inside Bullet not found).
         c.setCollisionFilterGroupMask(self.ground, -1, COLLIDE_GROUND, COLLIDE_FRUIT)
+        for surface in (self.ground, self.punnet):  # soft, dissipative landings (MaterialSpec.landing_*)
+            if surface is not None:
+                c.changeDynamics(surface, -1, contactStiffness=self.materials.landing_stiffness,
+                                 contactDamping=self.materials.landing_damping)
         self.gripper = GripperBody(
             c, self.geometry, self.servo_spec, self.mount_spec, self.materials, _GRIPPER_PARK, *_NO_WORKSPACE, False,
         )
@@ -444,9 +458,9 @@ class BerryWorld:
         # a grid over the projected silhouette, rows along the axis
         u = np.linspace(-0.8, 0.8, 8)
         v = np.linspace(-0.2, 0.9, OCCLUSION_RAYS // 8)
-        to_cam = (cam - centre) / np.linalg.norm(cam - centre)
+        to_cam = (cam - centre) / pm.norm(cam - centre)
         side = np.cross(to_cam, [0.0, 0.0, 1.0])
-        side /= np.linalg.norm(side)
+        side /= pm.norm(side)
         depth = shape.shoulder_depth + v * (shape.length - shape.shoulder_depth)
         rad = shape.radius_at_depth(np.minimum(np.maximum(depth, 0.0), shape.length))[:, None, None]
         drop = np.zeros((len(v), 1, 3))
@@ -479,9 +493,9 @@ class BerryWorld:
                          + [leaf_bounding_radius(lf.size, self.materials) for lf in self.scene.leaves])
         seg = pts - cam  # (n, 3)
         rel = centres - cam  # (m, 3)
-        t = np.clip(seg @ rel.T / np.einsum("nk,nk->n", seg, seg)[:, None], 0.0, 1.0)  # (n, m)
+        t = np.clip(pm.dot(seg[:, None, :], rel[None, :, :]) / pm.dot(seg, seg)[:, None], 0.0, 1.0)  # (n, m)
         gap = cam + t[:, :, None] * seg[:, None, :] - centres[None]
-        meets = np.einsum("nmk,nmk->nm", gap, gap) < radii[None] ** 2
+        meets = pm.dot(gap, gap) < radii[None] ** 2
         rays = meets.any(axis=1)
         gripper_in_way = False
         if gripper_placed:  # the gripper's bounding box, from Bullet, against each line (slab test)
@@ -575,9 +589,9 @@ class BerryWorld:
             self._joints = gr.joint_positions()
             self._check_press()
             self._check_stems()
+            self._check_released()
             if self.gui:  # the window follows every 50 ms period (the cut sequence too)
                 self._show()
-        self._check_released()
 
     def _enable_sleeping(self) -> None:
         """Let the placed berries and leaves fall asleep once at rest (Bullet then skips them).
@@ -611,7 +625,7 @@ class BerryWorld:
         """Tearing: a hanging berry whose calyx is pulled more than ``MaterialSpec.stem_tear_stretch``
         farther from its truss point than its peduncle is long falls off its plant, damaged."""
         calyx = self.fruit_states()[0]
-        stretch = np.linalg.norm(calyx - self._anchors, axis=1) - self._stem_lengths
+        stretch = pm.norm(calyx - self._anchors) - self._stem_lengths
         over = stretch > self.materials.stem_tear_stretch
         if not over.any():
             return
@@ -730,7 +744,7 @@ class BerryWorld:
             f = (plane_z - calyx[2]) / (stem_top[2] - calyx[2])
             crossing = calyx + f * (stem_top - calyx)
             if math.hypot(crossing[0] - pos[0], crossing[1] - pos[1]) <= g.cutter_blade_radius:
-                self.release_berry(i, float(np.linalg.norm(crossing - calyx)))
+                self.release_berry(i, pm.norm(crossing - calyx))
                 cut.append(i)
         return cut
 
@@ -779,7 +793,7 @@ class BerryWorld:
 
     def fruit_speeds(self) -> np.ndarray:
         """[m/s] linear speed of every fruit."""
-        return np.array([np.linalg.norm(self.client.getBaseVelocity(b.uid)[0]) for b in self.berries])
+        return np.array([pm.norm(np.array(self.client.getBaseVelocity(b.uid)[0])) for b in self.berries])
 
     def image_client(self):
         """The Bullet client to take pictures in (``getCameraImage``), up to date: the mirror's,

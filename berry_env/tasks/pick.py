@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.config import require_finite_numbers
 
 
@@ -65,7 +66,7 @@ def inside_ring_all(world) -> np.ndarray:
     top = g.finger_length * math.sin(theta)
     opening = max(g.joint_circle_radius - g.finger_length * math.cos(theta), 0.0)
     attached = np.array([b.attached for b in world.berries])
-    return attached & (rel[:, 2] > 0.0) & (rel[:, 2] < top) & (np.hypot(rel[:, 0], rel[:, 1]) < opening + 1e-9)
+    return attached & (rel[:, 2] > 0.0) & (rel[:, 2] < top) & (pm.hypot(rel[:, 0], rel[:, 1]) < opening + 1e-9)
 
 
 def inside_ring(world, i: int) -> bool:

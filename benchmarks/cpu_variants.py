@@ -1,0 +1,295 @@
+"""Do fixed-seed episodes give the same bits whatever SIMD code NumPy and OpenBLAS pick?
+
+Each variant runs every case (every env id with seeded random actions, the paper's controller and
+the privileged oracle) in a fresh process with one setting changed, hashes each episode
+(``berry_env.fingerprint``: observations, rewards, flags, infos, the actions, the world's end
+state), and the hashes are compared with the process that changed nothing and with the golden
+hashes committed in ``tests/data/episode_hashes.json``.  The variants:
+
+* ``native``: nothing changed.
+* ``numpy-baseline``: ``NPY_DISABLE_CPU_FEATURES`` switches off every SIMD level NumPy would
+  dispatch to above its baseline (on x86-64: ``X86_V3`` = AVX2/FMA3, ``X86_V4`` = AVX-512), so its
+  ufuncs run their baseline (SSE4.2) loops.
+* ``openblas-<kernel>``: ``OPENBLAS_CORETYPE`` picks another OpenBLAS kernel family that this CPU
+  can run (Prescott, Sandybridge, Haswell, SkylakeX where AVX-512 is there).
+* ``perturbed-math``: NumPy's SIMD-dispatched transcendental functions (``np.sin``, ``np.exp``,
+  ``np.arctan2``, ``np.tanh``, ...) and its BLAS-backed or SIMD-summed products (``np.dot``,
+  ``np.matmul``, ``np.einsum``, ``np.linalg.norm``, ...) are replaced by versions whose results are
+  one ULP off: a CPU that rounds them differently.  An episode that does not depend on them keeps
+  its hash.
+* ``glibc-baseline`` (informative): ``GLIBC_TUNABLES`` hides AVX, AVX2 and FMA from the C
+  library, so its ``sin``, ``exp``, ``pow``, ... run their SSE2 versions, as on an x86-64 CPU
+  without FMA (made before 2012-2013).  PyBullet's physics calls those functions itself, so such
+  a CPU gives other episodes; this variant shows it and does not count as a failure.
+
+    python benchmarks/cpu_variants.py                 # every variant, a table
+    python benchmarks/cpu_variants.py --write-golden  # rewrite tests/data/episode_hashes.json
+
+Exit status 1 if any variant or the golden file disagrees.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+GOLDEN = ROOT / "tests" / "data" / "episode_hashes.json"
+MAX_STEPS = 150
+"""Steps per episode at most (the controller's and the oracle's Pick episodes end sooner; a
+random episode or a Harvest row is cut there): enough for contacts, cuts and tears to happen."""
+
+
+def cases() -> list[dict]:
+    """The episodes every variant runs: each id with seeded random actions that never cut (two
+    seeds, ``MAX_STEPS`` steps of pushing through the plant) and with its scripted controller;
+    each Pick id with the oracle; PickDense with the depth and privileged observations."""
+    import berry_env
+
+    out = []
+    for env_id in berry_env.ENV_IDS:
+        for seed in (0, 1):
+            out.append({"env_id": env_id, "policy": "random-no-cut", "seed": seed, "env_kwargs": {}})
+        out.append({"env_id": env_id, "policy": "baseline", "seed": 2, "env_kwargs": {}})
+        if env_id in berry_env.PICK_ENV_IDS:
+            out.append({"env_id": env_id, "policy": "oracle", "seed": 3, "env_kwargs": {}})
+    dense = "berry_env/PickDense-v0"
+    out.append({"env_id": dense, "policy": "random-no-cut", "seed": 4, "env_kwargs": {"obs_mode": "depth"}})
+    out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "privileged"}})
+    return out
+
+
+def case_name(case: dict) -> str:
+    kwargs = "".join(f" {k}={v}" for k, v in sorted(case["env_kwargs"].items()))
+    return f"{case['env_id']} {case['policy']} seed {case['seed']}{kwargs}"
+
+
+def _one_ulp_off(fn):
+    """``fn`` with its float results moved one ULP towards +inf."""
+    import numpy as np
+
+    def wrapped(*args, **kwargs):
+        out = fn(*args, **kwargs)
+        arr = np.asarray(out)
+        if arr.dtype.kind != "f":
+            return out
+        moved = np.nextafter(arr, np.inf)
+        return moved.item() if np.ndim(out) == 0 and not isinstance(out, np.ndarray) else moved
+
+    return wrapped
+
+
+PERTURBED = ("sin", "cos", "tan", "arcsin", "arccos", "arctan", "arctan2", "sinh", "cosh", "tanh",
+             "exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "power", "float_power", "cbrt",
+             "hypot", "dot", "vdot", "inner", "matmul", "einsum", "tensordot", "geomspace", "logspace")
+"""The NumPy functions ``perturbed-math`` moves one ULP off (and ``np.linalg.norm``)."""
+
+
+def perturb_numpy(names: list[str] | None = None) -> None:
+    """Replace the ``PERTURBED`` functions and ``np.linalg.norm`` (or only ``names`` of them, e.g.
+    ``["dot", "linalg.norm"]``) with one-ULP-off versions."""
+    import numpy as np
+
+    for name in names or [*PERTURBED, "linalg.norm"]:
+        if name == "linalg.norm":
+            np.linalg.norm = _one_ulp_off(np.linalg.norm)
+        elif name in PERTURBED:
+            setattr(np, name, _one_ulp_off(getattr(np, name)))
+        else:
+            raise ValueError(f"--perturb-only: {name!r} is not one of {[*PERTURBED, 'linalg.norm']}")
+
+
+class RandomNoCut:
+    """Uniform random actions from the env's action space (seeded by the caller through it) with
+    every command from index 4 on (cut; Harvest: travel, empty) held at -1."""
+
+    def __init__(self, env) -> None:
+        self.env = env
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        action = self.env.action_space.sample()
+        action[4:] = -1.0
+        return action, state
+
+
+def run_cases(selected: list[dict]) -> dict[str, dict]:
+    """Run each case in this process: its hash, steps and whether the target was picked."""
+    import gymnasium as gym
+
+    import berry_env  # noqa: F401
+    from agents.evaluation import make_policy
+    from berry_env.fingerprint import run_fingerprinted
+
+    out = {}
+    for case in selected:
+        env = gym.make(case["env_id"], **case["env_kwargs"])
+        try:
+            env.action_space.seed(case["seed"])
+            policy = RandomNoCut(env) if case["policy"] == "random-no-cut" else make_policy(case["policy"], env)
+            if hasattr(policy, "reset"):
+                policy.reset(0)
+            digest, info, steps = run_fingerprinted(env, policy, case["seed"], MAX_STEPS)
+        finally:
+            env.close()
+        out[case_name(case)] = {"hash": digest, "steps": steps, "is_success": bool(info["is_success"])}
+    return out
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
+
+
+def variants() -> dict[str, dict]:
+    """Variant name -> its extra environment variables and flags (see the module docstring); only
+    those this machine can run (OpenBLAS kernels its CPU supports; the x86 ones on x86-64)."""
+    out: dict[str, dict] = {"native": {"env": {}}}
+    if platform.machine() in ("x86_64", "AMD64"):
+        out["numpy-baseline"] = {"env": {"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"}}
+        flags = _cpu_flags()
+        kernels = ["Prescott"] + (["Sandybridge"] if "avx" in flags else []) \
+            + (["Haswell"] if {"avx2", "fma"} <= flags else []) + (["SkylakeX"] if "avx512f" in flags else [])
+        for k in kernels:
+            out[f"openblas-{k}"] = {"env": {"OPENBLAS_CORETYPE": k}}
+        out["glibc-baseline"] = {"env": {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX_Usable,-AVX2_Usable,-FMA_Usable,"
+                                                            "-AVX,-AVX2,-FMA,-FMA4"}, "informative": True}
+    out["perturbed-math"] = {"env": {}, "args": ["--perturb"]}
+    return out
+
+
+def run_variant(name: str, spec: dict, timeout: float = 900.0) -> dict[str, dict]:
+    """Run every case in a fresh process under variant ``name``; its results by case name."""
+    import tempfile
+
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE", "GLIBC_TUNABLES")}
+    env.update(spec["env"])
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "hashes.json"
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(out), *spec.get("args", [])]
+        proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+        if proc.returncode != 0:
+            raise RuntimeError(f"variant {name} failed (exit {proc.returncode}): {proc.stderr[-3000:]}")
+        return json.loads(out.read_text())["cases"]
+
+
+def machine_description() -> dict:
+    """What this run's numbers depend on: the CPU, NumPy's SIMD levels and OpenBLAS kernel, and
+    the versions of Python, NumPy, PyBullet and the C library."""
+    import numpy as np
+    import pybullet  # noqa: F401  (its version below)
+
+    from importlib.metadata import version
+
+    info = {"machine": platform.machine(), "python": platform.python_version(), "numpy": np.__version__,
+            "pybullet": version("pybullet"), "libc": " ".join(platform.libc_ver())}
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__, __cpu_dispatch__
+
+        info["numpy_simd"] = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
+    except ImportError:  # pragma: no cover - another NumPy layout
+        pass
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                info["cpu"] = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        from threadpoolctl import threadpool_info
+
+        info["blas"] = [f"{p.get('internal_api')} {p.get('architecture')}" for p in threadpool_info()
+                        if p.get("user_api") == "blas"]
+    except ImportError:
+        pass
+    return info
+
+
+def compare(results: dict[str, dict[str, dict]], golden: dict[str, dict] | None,
+            informative: tuple[str, ...] = ()) -> list[str]:
+    """The disagreements: each variant's case whose hash differs from ``native``'s or from the golden
+    file's, as sentences (the variants in ``informative`` left out)."""
+    problems = []
+    native = results["native"]
+    for name, cases_ in results.items():
+        if name in informative:
+            continue
+        for case, r in cases_.items():
+            if name != "native" and r["hash"] != native[case]["hash"]:
+                problems.append(f"{case}: variant {name} gives another episode than the unchanged process "
+                                f"({r['hash'][:12]} against {native[case]['hash'][:12]})")
+    if golden is not None:
+        for case, g in golden.items():
+            r = native.get(case)
+            if r is None:
+                problems.append(f"{case}: in the golden file but not run")
+            elif r["hash"] != g["hash"]:
+                problems.append(f"{case}: this machine gives another episode than the golden hash "
+                                f"({r['hash'][:12]} against {g['hash'][:12]}; {r['steps']} steps against {g['steps']})")
+    return problems
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    parser.add_argument("--perturb", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--perturb-only", action="append", metavar="NAME",
+                        help="add a variant that moves only this NumPy function one ULP off (repeatable; "
+                             "e.g. sin, dot, linalg.norm): which functions do the episodes depend on?")
+    parser.add_argument("--variant", action="append", help="run only these variants (repeatable)")
+    parser.add_argument("--write-golden", action="store_true", help=f"write the native hashes to {GOLDEN}")
+    parser.add_argument("--json", help="write every variant's hashes and the disagreements to this file")
+    args = parser.parse_args(argv)
+    if args.worker:
+        if args.perturb:
+            perturb_numpy(args.perturb_only)
+        Path(args.worker).write_text(json.dumps({"cases": run_cases(cases()), "machine": machine_description()}))
+        return 0
+    chosen = {k: v for k, v in variants().items() if not args.variant or k in args.variant or k == "native"}
+    for name in args.perturb_only or []:
+        chosen[f"perturbed-{name}"] = {"env": {}, "args": ["--perturb", "--perturb-only", name]}
+    results, seconds = {}, {}
+    for name, spec in chosen.items():
+        t0 = time.perf_counter()
+        results[name] = run_variant(name, spec)
+        seconds[name] = time.perf_counter() - t0
+    golden = json.loads(GOLDEN.read_text())["cases"] if GOLDEN.exists() and not args.write_golden else None
+    informative = tuple(k for k, v in chosen.items() if v.get("informative"))
+    problems = compare(results, golden, informative)
+    machine = machine_description()
+    print(f"machine: {json.dumps(machine)}\n")
+    print("| variant | cases | same as unchanged | same as golden | wall [s] |")
+    print("|---|---:|---:|---:|---:|")
+    for name, cases_ in results.items():
+        same = sum(r["hash"] == results["native"][c]["hash"] for c, r in cases_.items())
+        gold = "-" if golden is None else str(sum(golden.get(c, {}).get("hash") == r["hash"] for c, r in cases_.items()))
+        label = f"{name} (informative)" if name in informative else name
+        print(f"| {label} | {len(cases_)} | {same} | {gold} | {seconds[name]:.1f} |")
+    for p in problems:
+        print(f"- {p}")
+    if args.write_golden:
+        GOLDEN.parent.mkdir(parents=True, exist_ok=True)
+        GOLDEN.write_text(json.dumps({"command": "python benchmarks/cpu_variants.py --write-golden",
+                                      "machine": machine, "cases": results["native"]}, indent=1) + "\n")
+        print(f"\nwrote {GOLDEN}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"machine": machine, "results": results, "problems": problems,
+                                               "seconds": seconds}, indent=1))
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
