@@ -148,11 +148,13 @@ def model_config(path: str) -> dict:
     return {}
 
 
-def make_policy(spec: str, env, controller_overrides: dict | None = None):
+def make_policy(spec: str, env, controller_overrides: dict | None = None, backend: str | None = None):
     """``baseline``, ``random``, ``oracle``, or a path to an SB3 model zip.
 
     ``controller_overrides`` are settings of ``configs/baseline.yaml`` for the baseline (e.g.
-    ``{"target_x_mm": 4.0}``)."""
+    ``{"target_x_mm": 4.0}``).  ``backend`` is how an SB3 model computes its actions
+    (``agents.portable_policy.inference_policy``): ``portable``, the same bits on every CPU, or
+    ``torch``, the model's own ``predict``; None: ``$BERRY_POLICY_BACKEND``, else ``portable``."""
     if controller_overrides and spec != "baseline":
         raise ValueError(f"controller_overrides apply to the baseline only, not to {spec!r}")
     if spec == "baseline":
@@ -170,13 +172,15 @@ def make_policy(spec: str, env, controller_overrides: dict | None = None):
 
         return OraclePolicy(env)
     if os.path.exists(spec) or os.path.exists(spec + ".zip"):
+        from agents.portable_policy import inference_policy
+
         model = load_sb3_model(spec)
         meta = model_config(spec)
         if meta.get("residual"):
             from agents.residual import ResidualAgent
 
-            return ResidualAgent(model, env, float(meta.get("residual_scale", 0.5)))
-        return model
+            return ResidualAgent(model, env, float(meta.get("residual_scale", 0.5)), backend=backend)
+        return inference_policy(model, backend)
     raise ValueError(f"unknown policy {spec!r}: use one of {list(BUILTIN_POLICIES)} or a path to an SB3 model zip")
 
 

@@ -84,10 +84,17 @@ class ResidualWrapper(gym.Wrapper):
 
 
 class ResidualAgent:
-    """A trained residual model and the paper's controller, with SB3's ``predict`` (single env)."""
+    """A trained residual model and the paper's controller, with SB3's ``predict`` (single env).
 
-    def __init__(self, model, env, scale: float) -> None:
-        self.model = model
+    An SB3 model computes its corrections through ``agents.portable_policy.inference_policy`` with
+    ``backend`` (None: ``$BERRY_POLICY_BACKEND``, else ``portable``, the same bits on every CPU;
+    ``torch``: the model's own ``predict``); any other object with ``predict(obs, deterministic=)`` is
+    used as it is."""
+
+    def __init__(self, model, env, scale: float, backend: str | None = None) -> None:
+        from agents.portable_policy import inference_policy, is_sb3_model
+
+        self.model = inference_policy(model, backend) if is_sb3_model(model) else model
         self.scale = float(scale)
         self.controller = _controller_for(env)
 

@@ -12,6 +12,9 @@ hashes committed in ``tests/data/episode_hashes.json``.  The variants:
   ufuncs run their baseline (SSE4.2) loops.
 * ``openblas-<kernel>``: ``OPENBLAS_CORETYPE`` picks another OpenBLAS kernel family that this CPU
   can run (Prescott, Sandybridge, Haswell, SkylakeX where AVX-512 is there).
+* ``torch-kernels``: torch's and MKL's kernels switched to their generic ones
+  (``ATEN_CPU_CAPABILITY=default``, ``MKL_CBWR=COMPATIBLE``, one thread): they change the last bits
+  of torch's own ``predict``, not the evaluator's portable inference (``agents/portable_policy.py``).
 * ``perturbed-math``: NumPy's SIMD-dispatched transcendental functions (``np.sin``, ``np.exp``,
   ``np.arctan2``, ``np.tanh``, ...) and its BLAS-backed or SIMD-summed products (``np.dot``,
   ``np.matmul``, ``np.einsum``, ``np.linalg.norm``, ...) are replaced by versions whose results are
@@ -36,6 +39,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -49,7 +53,9 @@ random episode or a Harvest row is cut there): enough for contacts, cuts and tea
 def cases() -> list[dict]:
     """The episodes every variant runs: each id with seeded random actions that never cut (two
     seeds, ``MAX_STEPS`` steps of pushing through the plant) and with its scripted controller;
-    each Pick id with the oracle; PickDense with the depth and privileged observations."""
+    each Pick id with the oracle; PickDense with each shipped policy (``agents/policies/*.zip``,
+    through the evaluator's default, CPU-independent inference) and with the depth and privileged
+    observations."""
     import berry_env
 
     out = []
@@ -60,6 +66,8 @@ def cases() -> list[dict]:
         if env_id in berry_env.PICK_ENV_IDS:
             out.append({"env_id": env_id, "policy": "oracle", "seed": 3, "env_kwargs": {}})
     dense = "berry_env/PickDense-v0"
+    for k, zip_path in enumerate(sorted((ROOT / "agents" / "policies").glob("*.zip"))):
+        out.append({"env_id": dense, "policy": f"agents/policies/{zip_path.name}", "seed": 6 + k, "env_kwargs": {}})
     out.append({"env_id": dense, "policy": "random-no-cut", "seed": 4, "env_kwargs": {"obs_mode": "depth"}})
     out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "privileged"}})
     return out
@@ -131,13 +139,49 @@ def run_cases(selected: list[dict]) -> dict[str, dict]:
         env = gym.make(case["env_id"], **case["env_kwargs"])
         try:
             env.action_space.seed(case["seed"])
-            policy = RandomNoCut(env) if case["policy"] == "random-no-cut" else make_policy(case["policy"], env)
+            spec = str(ROOT / case["policy"]) if case["policy"].endswith(".zip") else case["policy"]
+            policy = RandomNoCut(env) if spec == "random-no-cut" else make_policy(spec, env)
             if hasattr(policy, "reset"):
                 policy.reset(0)
             digest, info, steps = run_fingerprinted(env, policy, case["seed"], MAX_STEPS)
         finally:
             env.close()
         out[case_name(case)] = {"hash": digest, "steps": steps, "is_success": bool(info["is_success"])}
+    return out
+
+
+UFUNC_INPUTS = 200_000
+"""Seeded inputs per function of ``ufunc_disagreement``."""
+
+
+def ufunc_disagreement(save_libm: str | None = None) -> dict[str, int]:
+    """How many of ``UFUNC_INPUTS`` seeded float64 inputs each NumPy function gives other bits for
+    than Python's ``math`` (the C library's scalar function), in this process: 0 where NumPy runs
+    the C library's function, more where it runs SIMD code of its own (which depends on the SIMD
+    level it dispatched to).  ``save_libm``: also save the C library's results to this ``.npz``
+    file (to compare them across processes)."""
+    import math
+
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-10.0, 10.0, UFUNC_INPUTS)
+    p = rng.uniform(0.01, 3.0, UFUNC_INPUTS)
+    xs, ps = x.tolist(), p.tolist()
+    unary = {"sin": (np.sin, math.sin, x, xs), "cos": (np.cos, math.cos, x, xs), "tan": (np.tan, math.tan, x, xs),
+             "exp": (np.exp, math.exp, x, xs), "log": (np.log, math.log, p, ps), "tanh": (np.tanh, math.tanh, x, xs),
+             "arctan": (np.arctan, math.atan, x, xs), "arccos": (np.arccos, math.acos, x / 10.0, (x / 10.0).tolist()),
+             "expm1": (np.expm1, math.expm1, x, xs), "log1p": (np.log1p, math.log1p, p, ps)}
+    out, libm = {}, {}
+    for name, (ours, ref, arr, values) in unary.items():
+        libm[name] = np.array([ref(v) for v in values])
+        out[name] = int((ours(arr) != libm[name]).sum())
+    libm["arctan2"] = np.array([math.atan2(a, b) for a, b in zip(xs, ps)])
+    out["arctan2"] = int((np.arctan2(x, p) != libm["arctan2"]).sum())
+    libm["power"] = np.array([math.pow(v, 3.5) for v in ps])
+    out["power"] = int((np.power(p, 3.5) != libm["power"]).sum())
+    if save_libm:
+        np.savez(save_libm, **libm)
     return out
 
 
@@ -162,27 +206,63 @@ def variants() -> dict[str, dict]:
             + (["Haswell"] if {"avx2", "fma"} <= flags else []) + (["SkylakeX"] if "avx512f" in flags else [])
         for k in kernels:
             out[f"openblas-{k}"] = {"env": {"OPENBLAS_CORETYPE": k}}
+        out["torch-kernels"] = {"env": {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE",
+                                        "OMP_NUM_THREADS": "1"}}
         out["glibc-baseline"] = {"env": {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX_Usable,-AVX2_Usable,-FMA_Usable,"
                                                             "-AVX,-AVX2,-FMA,-FMA4"}, "informative": True}
     out["perturbed-math"] = {"env": {}, "args": ["--perturb"]}
     return out
 
 
-def run_variant(name: str, spec: dict, timeout: float = 900.0) -> dict[str, dict]:
-    """Run every case in a fresh process under variant ``name``; its results by case name."""
-    import tempfile
+def _ufunc_table() -> int:
+    """Print ``ufunc_disagreement`` unchanged and at NumPy's baseline SIMD level, and how many of the
+    C library's own results change with its SSE2 versions (``glibc-baseline``) (``--ufuncs``)."""
+    import numpy as np
 
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE", "GLIBC_TUNABLES")}
-    env.update(spec["env"])
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    chosen = {k: v for k, v in variants().items() if k in ("native", "numpy-baseline", "glibc-baseline")}
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "hashes.json"
+        runs = {name: run_variant(name, {**spec, "args": ["--ufuncs"]}, key="ufuncs", workdir=tmp)
+                for name, spec in chosen.items()}
+        libm = {name: dict(np.load(r["libm"])) for name, r in runs.items()}
+    print(f"machine: {json.dumps(machine_description())}\n")
+    print(f"Of {UFUNC_INPUTS:,} seeded float64 inputs: how many NumPy gives other bits for than the C "
+          "library, at its full SIMD level and at its baseline; how many the C library itself gives "
+          "other bits for with its SSE2 versions than with its FMA ones:\n")
+    names = [n for n in ("native", "numpy-baseline") if n in runs]
+    print("| function | " + " | ".join(f"NumPy vs C library, {n}" for n in names)
+          + (" | C library, glibc-baseline vs native |" if "glibc-baseline" in runs else " |"))
+    print("|---|" + "---:|" * (len(names) + ("glibc-baseline" in runs)))
+    for fn in runs["native"]["counts"]:
+        cells = [str(runs[n]["counts"][fn]) for n in names]
+        if "glibc-baseline" in runs:
+            cells.append(str(int((libm["glibc-baseline"][fn] != libm["native"][fn]).sum())))
+        print(f"| {fn} | " + " | ".join(cells) + " |")
+    return 0
+
+
+def run_variant(name: str, spec: dict, timeout: float = 900.0, key: str = "cases", workdir: str | None = None) -> dict:
+    """Run every case (or what ``spec["args"]`` asks for) in a fresh process under variant ``name``;
+    the worker's ``key`` entry (the cases' results by case name).  ``workdir``: where the worker
+    writes (default: a temporary folder removed afterwards)."""
+    if workdir is not None:
+        out = Path(workdir) / f"{name}.json"
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(out), *spec.get("args", [])]
-        proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+        proc = subprocess.run(cmd, env=_variant_env(spec), cwd=ROOT, capture_output=True, text=True, timeout=timeout)
         if proc.returncode != 0:
             raise RuntimeError(f"variant {name} failed (exit {proc.returncode}): {proc.stderr[-3000:]}")
-        return json.loads(out.read_text())["cases"]
+        return json.loads(out.read_text())[key]
+    with tempfile.TemporaryDirectory() as tmp:
+        return run_variant(name, spec, timeout, key, tmp)
+
+
+def _variant_env(spec: dict) -> dict:
+    """This process's environment with the variables that pick kernels removed, then ``spec``'s set."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE", "GLIBC_TUNABLES", "ATEN_CPU_CAPABILITY",
+                        "MKL_CBWR", "BERRY_POLICY_BACKEND")}
+    env.update(spec["env"])
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return env
 
 
 def machine_description() -> dict:
@@ -250,14 +330,25 @@ def main(argv=None) -> int:
                         help="add a variant that moves only this NumPy function one ULP off (repeatable; "
                              "e.g. sin, dot, linalg.norm): which functions do the episodes depend on?")
     parser.add_argument("--variant", action="append", help="run only these variants (repeatable)")
+    parser.add_argument("--ufuncs", action="store_true",
+                        help="instead: how often NumPy's float64 functions disagree with the C library's, "
+                             "at NumPy's full SIMD level and at its baseline")
     parser.add_argument("--write-golden", action="store_true", help=f"write the native hashes to {GOLDEN}")
     parser.add_argument("--json", help="write every variant's hashes and the disagreements to this file")
     args = parser.parse_args(argv)
     if args.worker:
         if args.perturb:
             perturb_numpy(args.perturb_only)
+        if args.ufuncs:
+            counts = ufunc_disagreement(str(Path(args.worker).with_suffix(".npz")))
+            Path(args.worker).write_text(json.dumps({"ufuncs": {"counts": counts,
+                                                                "libm": str(Path(args.worker).with_suffix(".npz"))},
+                                                     "machine": machine_description()}))
+            return 0
         Path(args.worker).write_text(json.dumps({"cases": run_cases(cases()), "machine": machine_description()}))
         return 0
+    if args.ufuncs:
+        return _ufunc_table()
     chosen = {k: v for k, v in variants().items() if not args.variant or k in args.variant or k == "native"}
     for name in args.perturb_only or []:
         chosen[f"perturbed-{name}"] = {"env": {}, "args": ["--perturb", "--perturb-only", name]}

@@ -41,7 +41,9 @@ def _elementwise(fn: Callable[[float], float], x):
     array of ``x``'s shape."""
     if type(x) is float:
         return fn(x)
-    a = np.asarray(x, dtype=np.float64)
+    a = x if type(x) is np.ndarray and x.dtype == np.float64 else np.asarray(x, dtype=np.float64)
+    if a.ndim == 1:
+        return np.fromiter(map(fn, a.tolist()), dtype=np.float64, count=a.size)
     if a.ndim == 0:
         return fn(float(a))
     return np.fromiter(map(fn, a.ravel().tolist()), dtype=np.float64, count=a.size).reshape(a.shape)
@@ -70,11 +72,6 @@ def exp(x):
 def log(x):
     """The natural logarithm of x > 0; ValueError for an element <= 0."""
     return _elementwise(math.log, x)
-
-
-def tanh(x):
-    """tanh(x)."""
-    return _elementwise(math.tanh, x)
 
 
 def arctan2(y, x):

@@ -239,3 +239,47 @@ def test_shipped_dense_policy_on_fixed_seeds(name, picks):
     policy = ROOT / "agents" / "policies" / f"{name}.zip"
     result = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1)
     assert sum(e["damage_free_success"] for e in result["episodes_detail"]) >= picks
+
+
+def test_bench_json_keeps_every_episode_and_check_reproduces_it(tmp_path):
+    """bench.json holds the per-episode records with their hashes; ``check`` runs the same bench
+    again and finds nothing to report; a record changed in the file is reported, naming its field."""
+    import json
+
+    from agents.bench import check, run
+
+    run(episodes=1, seed=2_000_000, workers=1, out=tmp_path, policies=[], oracle=False)
+    saved = json.loads((tmp_path / "bench.json").read_text())
+    assert saved["episodes"] == 1 and saved["policies"] == ["baseline"] and saved["oracle"] is False
+    records = [e for row in saved["rows"] for e in row["episodes_detail"]]
+    assert len(records) == 3 and all(len(e["episode_hash"]) == 64 for e in records)
+    assert check(tmp_path / "bench.json", workers=2) == []  # 2 workers: the same records as 1
+    saved["rows"][2]["episodes_detail"][0]["episode_hash"] = "0" * 64
+    saved["rows"][0]["damage_free_success_rate"] = 0.5
+    (tmp_path / "tampered.json").write_text(json.dumps(saved))
+    problems = check(tmp_path / "tampered.json", workers=1)
+    assert len(problems) == 2
+    assert "PickIsolated-v0 baseline: damage_free_success_rate is 1.0, the reference has 0.5" in problems[0]
+    assert "PickDense-v0 baseline: episode of seed 2000000 differs in episode_hash" in problems[1]
+
+
+def test_episode_hash_sees_one_bit_and_ignores_the_sign_of_zero():
+    import gymnasium as gym
+
+    from berry_env.fingerprint import EpisodeFingerprint
+
+    env = gym.make("berry_env/PickIsolated-v0")
+    try:
+        obs, info = env.reset(seed=3)
+        digests = []
+        for action, nudge in (([0.0, -0.0, 0.5, 0.0, -1.0], 0.0), ([-0.0, 0.0, 0.5, 0.0, -1.0], 0.0),
+                              ([0.0, 0.0, 0.5, 0.0, -1.0], 1.0)):
+            fp = EpisodeFingerprint()
+            o = obs.copy()
+            o[0] = np.nextafter(o[0], np.float32(2.0)) if nudge else o[0]
+            fp.reset(o, info)
+            fp.action(np.array(action))
+            digests.append(fp.finish(env))
+        assert digests[0] == digests[1] != digests[2]
+    finally:
+        env.close()

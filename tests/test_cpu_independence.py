@@ -18,9 +18,10 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-EPISODE_CODE = [ROOT / "berry_env", ROOT / "baselines", ROOT / "agents" / "residual.py"]
-"""What an episode of the env, the controllers and the oracle runs (and the residual policies'
-combination of controller and network)."""
+EPISODE_CODE = [ROOT / "berry_env", ROOT / "baselines", ROOT / "agents" / "residual.py",
+                ROOT / "agents" / "portable_policy.py"]
+"""What an episode of the env, the controllers and the oracle runs, and what a shipped policy's
+action is computed with (the residual combination and the portable network evaluation)."""
 
 CPU_DEPENDENT = {
     "sin", "cos", "tan", "arcsin", "arccos", "arctan", "arctan2", "sinh", "cosh", "tanh", "arcsinh",
@@ -81,7 +82,7 @@ def test_portable_math_is_the_c_library_elementwise():
     from berry_env import portable_math as pm
 
     x = np.random.default_rng(0).uniform(-3.0, 3.0, (7, 5))
-    for ours, ref in ((pm.sin, math.sin), (pm.cos, math.cos), (pm.exp, math.exp), (pm.tanh, math.tanh)):
+    for ours, ref in ((pm.sin, math.sin), (pm.cos, math.cos), (pm.exp, math.exp)):
         got = ours(x)
         assert got.shape == x.shape and got.dtype == np.float64
         assert got.tolist() == [[ref(v) for v in row] for row in x.tolist()]

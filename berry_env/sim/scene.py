@@ -123,11 +123,12 @@ class _Candidates:
         # two spheres covering each fruit at its start pose, sphere j of candidate i in column j n + i
         # of rows x, y, z (the centre, at depth diameter * _SPHERE_DEPTHS below the calyx along the
         # fruit axis), radius, top (z + radius) [m]
-        sin_tilt = pm.sin(self.tilt)
+        angles = np.concatenate([self.tilt, self.tilt_azimuth])  # one call each for cos and sin
+        cos, sin = pm.cos(angles), pm.sin(angles)
         up_axis = np.empty((3, n))  # minus the fruit axis
-        np.multiply(sin_tilt, pm.cos(self.tilt_azimuth), out=up_axis[0])
-        np.multiply(sin_tilt, pm.sin(self.tilt_azimuth), out=up_axis[1])
-        up_axis[2] = pm.cos(self.tilt)
+        np.multiply(sin[:n], cos[n:], out=up_axis[0])
+        np.multiply(sin[:n], sin[n:], out=up_axis[1])
+        up_axis[2] = cos[:n]
         spheres = np.empty((5, 2, n))
         np.subtract(self.calyx[:, None], up_axis[:, None] * (_SPHERE_DEPTHS[:, None] * self.diameter), out=spheres[:3])
         np.multiply(_SPHERE_RADII[:, None], self.diameter, out=spheres[3])
@@ -205,7 +206,11 @@ class _Occupancy:
 
 def _leaf_normals(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """(n, 3) plate normals (the rotated z axis) of roll-pitch-yaw angles [rad]."""
-    cr, sr, cp, sp, cy, sy = pm.cos(roll), pm.sin(roll), pm.cos(pitch), pm.sin(pitch), pm.cos(yaw), pm.sin(yaw)
+    n = len(roll)
+    angles = np.concatenate([roll, pitch, yaw])  # one call each for cos and sin
+    cos, sin = pm.cos(angles), pm.sin(angles)
+    cr, cp, cy = cos[:n], cos[n:2 * n], cos[2 * n:]
+    sr, sp, sy = sin[:n], sin[n:2 * n], sin[2 * n:]
     normal = np.empty((len(roll), 3))
     np.add(cy * sp * cr, sy * sr, out=normal[:, 0])
     np.subtract(sy * sp * cr, cy * sr, out=normal[:, 1])
