@@ -34,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
-from berry_env.fingerprint import EpisodeFingerprint
+from berry_env.fingerprint import run_fingerprinted
 
 BUILTIN_POLICIES = ("baseline", "random", "oracle")
 
@@ -224,20 +224,7 @@ def run_episode(env, policy, seed: int) -> dict:
         policy.seed(seed)
     if hasattr(policy, "reset"):
         policy.reset(0)
-    fingerprint = EpisodeFingerprint()
-    obs, info = env.reset(seed=seed)
-    fingerprint.reset(obs, info)
-    state, start = None, np.ones((1,), dtype=bool)
-    steps = 0
-    while True:
-        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
-        start = np.zeros((1,), dtype=bool)
-        fingerprint.action(action)
-        obs, reward, term, trunc, info = env.step(action)
-        fingerprint.step(obs, reward, term, trunc, info)
-        steps += 1
-        if term or trunc:
-            break
+    episode_hash, info, steps = run_fingerprinted(env, policy, seed)
     picked = int(info.get("berries_picked", 1 if info["target_cut"] else 0))
     picking_time = info.get("picking_time_s", info["sim_time_s"])
     return {
@@ -252,7 +239,7 @@ def run_episode(env, policy, seed: int) -> dict:
         "time_per_berry_s": float(picking_time / picked) if picked else None,
         "total_time_per_berry_s": float(info["sim_time_s"] / picked) if picked else None,
         "steps": steps,
-        "episode_hash": fingerprint.finish(env),
+        "episode_hash": episode_hash,
     }
 
 

@@ -268,10 +268,9 @@ def _variant_env(spec: dict) -> dict:
 def machine_description() -> dict:
     """What this run's numbers depend on: the CPU, NumPy's SIMD levels and OpenBLAS kernel, and
     the versions of Python, NumPy, PyBullet and the C library."""
-    import numpy as np
-    import pybullet  # noqa: F401  (its version below)
-
     from importlib.metadata import version
+
+    import numpy as np
 
     info = {"machine": platform.machine(), "python": platform.python_version(), "numpy": np.__version__,
             "pybullet": version("pybullet"), "libc": " ".join(platform.libc_ver())}

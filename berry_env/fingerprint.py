@@ -106,15 +106,18 @@ class EpisodeFingerprint:
 
 
 def run_fingerprinted(env, policy, seed: int, max_steps: int | None = None) -> tuple[str, dict, int]:
-    """One episode of ``policy`` (``predict(obs, deterministic=True)``) with ``reset(seed=seed)``:
-    returns (digest, last info, steps).  ``max_steps`` stops early (the digest then covers the steps
-    run).  A random policy should be seeded by the caller."""
+    """One episode of ``policy`` (SB3's ``predict(obs, state=, episode_start=, deterministic=True)``,
+    its recurrent state carried along) with ``reset(seed=seed)``: returns (digest, last info, steps).
+    ``max_steps`` stops early (the digest then covers the steps run).  A random policy should be
+    seeded by the caller."""
     fp = EpisodeFingerprint()
     obs, info = env.reset(seed=seed)
     fp.reset(obs, info)
+    state, start = None, np.ones((1,), dtype=bool)
     steps = 0
     while max_steps is None or steps < max_steps:
-        action, _ = policy.predict(obs, deterministic=True)
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.zeros((1,), dtype=bool)
         fp.action(action)
         obs, reward, term, trunc, info = env.step(action)
         fp.step(obs, reward, term, trunc, info)

@@ -659,23 +659,25 @@ def test_stays_finite_in_the_world_and_the_counts_add_up(scenario):
         assert any(r["crushed"] > 0 for r in result.extra), f"the container never overfilled: {result.extra}"
 
 
+def _result_unless_broken(scenario: str) -> Result:
+    """The scenario's result; the test is skipped if it broke an invariant (reported by the test above)."""
+    try:
+        return scenario_result(scenario)
+    except AssertionError:
+        pytest.skip("the scenario broke an invariant: see test_stays_finite_in_the_world_and_the_counts_add_up")
+
+
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_holds_the_speed_and_penetration_bounds(scenario):
     """Every bound holds for every berry whose peduncle holds (see the next test for the others)."""
-    try:
-        result = scenario_result(scenario)
-    except AssertionError:
-        pytest.skip("the scenario broke an invariant: see test_stays_finite_in_the_world_and_the_counts_add_up")
+    result = _result_unless_broken(scenario)
     assert not result.violations, "\n".join([result.summary(), *result.violations])
 
 
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_every_bound_holds_with_a_margin(scenario):
     """Each worst value of the scenario over ``SEEDS`` is at most ``MARGIN_SHARE`` of its bound."""
-    try:
-        result = scenario_result(scenario)
-    except AssertionError:
-        pytest.skip("the scenario broke an invariant: see test_stays_finite_in_the_world_and_the_counts_add_up")
+    result = _result_unless_broken(scenario)
     over = {key: getattr(result, key) / bound for key, (bound, _, _) in BOUNDS.items()
             if getattr(result, key) > MARGIN_SHARE * bound}
     assert not over, (f"worst values over {MARGIN_SHARE:.0%} of their bound: "
