@@ -22,4 +22,7 @@ if ! "$VENV/bin/python" -c "import torch" 2>/dev/null; then
         "${PIP[@]}" install "$TORCH_SPEC"
     fi
 fi
-"${PIP[@]}" install -e ".[train,test,render,zoo,bench]"
+# constraints.txt pins what an episode's bits depend on (NumPy, PyBullet, Gymnasium, SB3) to the
+# versions of the golden hashes and the committed results; CONSTRAINTS="" installs the newest instead
+CONSTRAINTS="${CONSTRAINTS-constraints.txt}"
+"${PIP[@]}" install ${CONSTRAINTS:+-c "$CONSTRAINTS"} -e ".[train,test,render,zoo,bench]"
