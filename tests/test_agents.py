@@ -230,15 +230,15 @@ def test_make_policy_rejects_unknown():
         make_policy("nope", env)
 
 
-@pytest.mark.parametrize("name, picks", [("ppo_dense_residual", 3), ("tqc_dense_residual", 4)])
+@pytest.mark.parametrize("name, picks", [("ppo_dense_residual", 4), ("tqc_dense_residual", 4)])
 def test_shipped_dense_policy_on_fixed_seeds(name, picks):
-    """A shipped PickDense policy, on 10 fixed held-out seeds: at least ``picks`` damage-free picks.
-    PPO: 3 when it was shipped, the paper's controller 4 on the same seeds; 4 and 4 on the contacts of
-    stop 12.  TQC (stop 15): 4, the controller 4.  The simulation is deterministic, so a change here
-    means the policy or the env changed."""
+    """A shipped PickDense policy, on 10 fixed held-out seeds (2,100,000+), picks exactly ``picks``
+    without damage, as measured on the code as committed (the paper's controller: 4 on the same
+    seeds).  Episodes are the same bits on every CPU (``tests/test_cpu_independence.py``), so any
+    other count means the policy, its inference or the env changed."""
     policy = ROOT / "agents" / "policies" / f"{name}.zip"
     result = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1)
-    assert sum(e["damage_free_success"] for e in result["episodes_detail"]) >= picks
+    assert sum(e["damage_free_success"] for e in result["episodes_detail"]) == picks
 
 
 def test_bench_json_keeps_every_episode_and_check_reproduces_it(tmp_path):

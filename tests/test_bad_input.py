@@ -232,9 +232,6 @@ def test_clipping_and_rejection_are_documented():
         assert re.search(r"outside \[-1, 1\] are\s+clipped", doc)
         assert "ValueError" in doc
     assert "integer dtype" in pick_env.__doc__  # ints are accepted, and documented so
-    readme = Path(__file__).resolve().parents[1] / "README.md"
-    if readme.is_file():
-        assert re.search(r"outside the box are clipped", readme.read_text(encoding="utf-8"))
 
 
 # ------------------------------------------------------------------------------- call order

@@ -98,10 +98,23 @@ def test_led_filter_switch_changes_readings_in_sunlight(make_env):
 
 
 def test_sparse_reward(make_env):
+    """reward_type="sparse" pays 0 on every step but the one that ends the episode with a success,
+    which pays 1 (the oracle picks this isolated berry)."""
+    from berry_env.oracle import OraclePolicy
+
     env = make_env("berry_env/PickIsolated-v0", reward_type="sparse")
+    policy = OraclePolicy(env)
+    obs, _ = env.reset(seed=0)
+    rewards = []
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    assert info["is_success"] and rewards[-1] == 1.0 and set(rewards[:-1]) == {0.0} and len(rewards) > 5
     env.reset(seed=0)
-    _, reward, *_ = env.step(env.action_space.sample() * 0)
-    assert reward == 0.0
+    _, reward, terminated, *_ = env.step(np.array([0.0, 0.0, 0.0, -1.0, 1.0], dtype=np.float32))  # cut at once: fails
+    assert terminated and reward == 0.0
 
 
 class TestActions:

@@ -28,9 +28,11 @@ class SimSpec:
 
     timestep: float = 1.0 / 120.0
     """[s] Bullet's physics step.  Ours: half Bullet's default rate; the stiffest
-    parts (10 g fingers, 0.2 g peduncle links with the inertia floor below, the
-    berries' pivots) stay stable at it (``benchmarks/env_speed.py`` reports the
-    fastest berry under random actions), and it doubles the steps per second."""
+    parts (10 g fingers, the 2 g blade links with the inertia floor of
+    ``MaterialSpec.min_link_inertia``, the berries on their force-limited peduncle
+    joints) stay stable at it (``benchmarks/env_speed.py`` reports the fastest berry
+    under random actions; ``tests/test_physics_fuzz.py`` bounds every speed and
+    penetration), and it doubles the steps per second."""
 
     substeps: int = 6
     """[-] physics steps per env step: 6 x 1/120 s = 50 ms, the IR sampling period
@@ -129,8 +131,10 @@ class MaterialSpec:
     floats just below water's density); ours is the middle."""
 
     min_link_inertia: float = 1e-7
-    """[kg m^2] floor on every principal inertia of small links.  Ours: a 1 g link
-    needs it to stay stable at 240 Hz (measured, see issue 3)."""
+    """[kg m^2] floor on every principal inertia of small bodies and links (berries, leaves, the
+    gripper's 2 g blades).  Ours: without it a 1 g link was unstable at a 1/240 s physics step
+    (measured when the step was 1/240 s; the step is now ``SimSpec.timestep``, 1/120 s, and the
+    fuzz test's bounds hold with it)."""
 
     leaf_mass: float = 0.003
     """[kg] a trifoliate leaflet.  Ours: ~3 g for a 60 mm leaflet."""
