@@ -67,20 +67,16 @@ def hanging_speed_bound(drop):
     MAX_PUSHED_SPEED² / 2, plus what gravity gave it since, g x drop (damping only takes energy
     out).  Faster means the solver has put energy into the berry.
 
-    Gravity is in the bound because the gripper lifts berries: in seed 0 of
-    ``full_speed_into_cluster`` on PickDense-v0 (measured per 1/120 s physics step) berry 2 (25.4 g,
-    peduncle 70.7 mm) was pushed up the gutter's front face by the rising gripper, its centre of
-    mass from 0.837 to 0.964 m (44 mm above its truss point: 31.6 mJ); freed by the sideways
-    motion it swung down touching nothing, its peduncle taut at 0.01-0.35 N, its energy over rest
-    falling from 11.3 to 1.5 mJ (damping), to 1.21 m/s, under the 1.48 m/s of a lossless fall.  A
-    flat 1 m/s bound would call that an error of the solver; it is a pendulum.  Where the solver
-    does put energy in is a squeeze: in seed 5 of ``full_speed_cut_inside`` on PickDense-v0 a 5.4 g
-    berry between resting fingers (under 1 mm/s), 2.5-4.0 mm inside three of them, left at 0.82 m/s:
-    Bullet pushes a multibody out of a contact at ``SimSpec.contact_erp`` x depth per physics step
-    (0.38 m/s at 4 mm per contact), and its split impulse, which would not, acts between
-    maximal-coordinate bodies only (two overlapping spheres: 0.239 m/s with and without it as
-    multibodies, 0.000 m/s with it as rigid bodies), while the gripper is a multibody.  That
-    squeeze stays under this bound (``test_every_bound_holds_with_a_margin``)."""
+    Gravity is in the bound because the gripper lifts berries: the fastest hanging berry over the
+    16 seeds (``python benchmarks/physics_fuzz.py --seeds 16``), berry 2 in seed 0 of
+    ``full_speed_into_cluster`` on PickDense-v0 at 1.137 m/s, was 86 mm below the highest point the
+    rising gripper had pushed it to, and a fall of 86 mm alone gives sqrt(2 g 0.086) = 1.30 m/s: a
+    pendulum, which a flat 1 m/s bound called an error of the solver.  Where the solver does put
+    energy in is a squeeze: Bullet pushes a multibody out of a contact at ``SimSpec.contact_erp`` x
+    depth per physics step, and its split impulse, which would not, acts between maximal-coordinate
+    bodies only, while the gripper and the berries are multibodies.  The largest share of this bound
+    over the 16 seeds, 80 %, is such a berry (seed 5 of ``full_speed_cut_inside`` on PickDense-v0,
+    0.982 m/s, 26 mm below its highest) (``test_every_bound_holds_with_a_margin``)."""
     return np.sqrt(MAX_PUSHED_SPEED**2 + 2.0 * GRAVITY * np.maximum(drop, 0.0))
 
 

@@ -177,15 +177,16 @@ class MaterialSpec:
     ``contactStiffness``, with ``landing_damping``).  Ours: soil, mulch and a punnet of berries give
     way; at 1000 N/m the heaviest berry's weight (25 g) sinks it 0.25 mm.  Bullet's default rigid
     contact instead pushes a landing berry out of its penetration at ``SimSpec.contact_erp`` x depth
-    per physics step, which returns it upwards: in seed 12 of the fuzz test's
-    ``full_speed_into_cluster`` on PickDense-v0 a torn berry hit the ground at 2.47 m/s and rose
-    again at 1.30 m/s, 0.15 m high (a coefficient of restitution of 0.53, with Bullet's restitution
-    at 0), and was counted nowhere for 0.95 s of the 1.05 s the test allows in flight."""
+    per physics step, which throws it up again although Bullet's restitution is 0: with that contact
+    (and falls judged once per env step), ``python benchmarks/physics_fuzz.py --seeds 16`` found a
+    torn berry counted nowhere for 0.95 s of the 1.05 s the fuzz test allows in flight (seed 12 of
+    ``full_speed_into_cluster`` on PickDense-v0), bouncing on the ground; with this one the longest
+    flight over the 16 seeds is 0.55 s."""
 
     landing_damping: float = 40.0
     """[N s/m] contact damping of the ground and the punnet.  Ours: four times the critical damping
     2 sqrt(k m) of the heaviest berry (25 g) on ``landing_stiffness``, so that no berry rebounds
-    (overdamped); the berry of seed 12 above then stays on the ground from its first contact."""
+    (overdamped)."""
 
     def __post_init__(self) -> None:
         _check_positive(

@@ -88,9 +88,10 @@ PUNNET_SIZE = (0.18, 0.12, 0.05)
 
 _PUNNET_FLOOR_DEPTH = 0.03
 """[m] how far the punnet floor's collision box reaches below the floor's top (the tray it stands
-on).  Ours: with the 3 mm floor alone, in seed 2 of the Harvest controller's row a berry pressed
-down by the berries emptied onto it passed through the floor at 1.3 m/s and fell 0.55 m to the
-ground; 30 mm is three physics steps of a berry falling from the container into the punnet."""
+on).  Ours: with the 3 mm floor alone, ``tests/test_baseline.py::test_harvest_controller_runs_a_row_end_to_end``
+found a berry of seed 2 that the berries emptied after it pressed through the floor to the ground
+(17 of 18 picked berries in the punnet); a berry falling the 9 cm from the container's floor to the
+punnet's arrives at 1.3 m/s, 11 mm per physics step, and 30 mm is about three of them."""
 FINGER_SETTLE_TIME = 0.1
 """[s] pause with the fingers closed before the cutter runs."""
 
@@ -793,7 +794,7 @@ class BerryWorld:
 
     def fruit_speeds(self) -> np.ndarray:
         """[m/s] linear speed of every fruit."""
-        return np.array([pm.norm(np.array(self.client.getBaseVelocity(b.uid)[0])) for b in self.berries])
+        return pm.norm(np.array([self.client.getBaseVelocity(b.uid)[0] for b in self.berries]).reshape(-1, 3))
 
     def image_client(self):
         """The Bullet client to take pictures in (``getCameraImage``), up to date: the mirror's,
