@@ -34,6 +34,7 @@ Exit status 1 if any variant or the golden file disagrees.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -42,6 +43,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from berry_env.portable_math import CPU_DEPENDENT_NUMPY
 
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = ROOT / "tests" / "data" / "episode_hashes.json"
@@ -93,10 +96,9 @@ def _one_ulp_off(fn):
     return wrapped
 
 
-PERTURBED = ("sin", "cos", "tan", "arcsin", "arccos", "arctan", "arctan2", "sinh", "cosh", "tanh",
-             "exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "power", "float_power", "cbrt",
-             "hypot", "dot", "vdot", "inner", "matmul", "einsum", "tensordot", "geomspace", "logspace")
-"""The NumPy functions ``perturbed-math`` moves one ULP off (and ``np.linalg.norm``)."""
+PERTURBED = tuple(CPU_DEPENDENT_NUMPY)
+"""The NumPy functions ``perturbed-math`` moves one ULP off (and ``np.linalg.norm``): those episode code
+must not call (``berry_env.portable_math.CPU_DEPENDENT_NUMPY``)."""
 
 
 def perturb_numpy(names: list[str] | None = None) -> None:
@@ -244,15 +246,13 @@ def run_variant(name: str, spec: dict, timeout: float = 900.0, key: str = "cases
     """Run every case (or what ``spec["args"]`` asks for) in a fresh process under variant ``name``;
     the worker's ``key`` entry (the cases' results by case name).  ``workdir``: where the worker
     writes (default: a temporary folder removed afterwards)."""
-    if workdir is not None:
-        out = Path(workdir) / f"{name}.json"
+    with contextlib.nullcontext(workdir) if workdir else tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / f"{name}.json"
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(out), *spec.get("args", [])]
         proc = subprocess.run(cmd, env=_variant_env(spec), cwd=ROOT, capture_output=True, text=True, timeout=timeout)
         if proc.returncode != 0:
             raise RuntimeError(f"variant {name} failed (exit {proc.returncode}): {proc.stderr[-3000:]}")
         return json.loads(out.read_text())[key]
-    with tempfile.TemporaryDirectory() as tmp:
-        return run_variant(name, spec, timeout, key, tmp)
 
 
 def _variant_env(spec: dict) -> dict:

@@ -35,6 +35,16 @@ from collections.abc import Callable
 
 import numpy as np
 
+CPU_DEPENDENT_NUMPY = (
+    "sin", "cos", "tan", "arcsin", "arccos", "arctan", "arctan2", "sinh", "cosh", "tanh", "arcsinh",
+    "arccosh", "arctanh", "exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "power", "float_power",
+    "cbrt", "hypot", "sinc", "dot", "vdot", "inner", "matmul", "einsum", "tensordot", "geomspace", "logspace",
+)
+"""The NumPy functions whose float64 results can depend on the CPU (SIMD dispatch, a BLAS kernel),
+or that call such functions (``geomspace``, ``logspace``), and so that episode code does not call:
+``np.linalg`` too (``tests/test_cpu_independence.py`` checks it; ``benchmarks/cpu_variants.py`` moves
+them one ULP off).  ``hypot`` is listed because NumPy documents no SIMD-independent result for it."""
+
 
 def _elementwise(fn: Callable[[float], float], x):
     """``fn`` (a ``math`` function) on every element of ``x``: a float for a scalar, else a float64

@@ -17,21 +17,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from berry_env.portable_math import CPU_DEPENDENT_NUMPY
+
 ROOT = Path(__file__).resolve().parents[1]
 EPISODE_CODE = [ROOT / "berry_env", ROOT / "baselines", ROOT / "agents" / "residual.py",
                 ROOT / "agents" / "portable_policy.py"]
 """What an episode of the env, the controllers and the oracle runs, and what a shipped policy's
 action is computed with (the residual combination and the portable network evaluation)."""
 
-CPU_DEPENDENT = {
-    "sin", "cos", "tan", "arcsin", "arccos", "arctan", "arctan2", "sinh", "cosh", "tanh", "arcsinh",
-    "arccosh", "arctanh", "exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "power", "float_power",
-    "cbrt", "hypot", "dot", "vdot", "inner", "matmul", "einsum", "tensordot", "geomspace", "logspace",
-    "sinc", "linalg",
-}
-"""NumPy names whose float64 results can depend on the CPU (SIMD dispatch or BLAS kernel), or that
-call those (``geomspace``, ``linalg``); ``hypot`` is listed because no SIMD-independent guarantee
-is documented for it."""
+CPU_DEPENDENT = {*CPU_DEPENDENT_NUMPY, "linalg"}
+"""NumPy names episode code must not use (``berry_env.portable_math.CPU_DEPENDENT_NUMPY``)."""
 
 
 def _sources():
