@@ -1,6 +1,6 @@
 """``berry bench``: the paper's controller and the shipped learned policies on the three Pick
 envs, on the same held-out seeds, as a Markdown table and a bar plot under ``results/``; with
-them, as a reference and unless ``--no-oracle``, the privileged oracle (``berry_env/oracle.py``),
+them, as a reference and unless ``--no-oracle``, the privileged oracle (``baselines/oracle.py``),
 which reads the simulator's state: what perfect perception reaches, not a policy the device
 could run.  Every row but the controller's is compared with the controller's episode by
 episode (``paired_comparison``): a pick in a dense cluster is chaotic, so two rates on the same
@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from agents.evaluation import evaluate, markdown_table, paired_comparison
+from agents.registry import check_policy_name
 
 BENCH_SEED = 2_000_000
 PICK_ENVS = ("berry_env/PickIsolated-v0", "berry_env/PickCluster-v0", "berry_env/PickDense-v0")
@@ -37,11 +38,15 @@ def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str |
         policies: list[str] | None = None, oracle: bool = True) -> list[dict]:
     """Evaluate the baseline, ``policies`` (SB3 zips; default the shipped ones) and, with
     ``oracle``, the privileged oracle on every Pick env, seeds ``seed`` .. ``seed + episodes - 1``;
-    write ``bench.md``, ``bench.json`` and ``bench.png`` under ``out`` and return the results."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    write ``bench.md``, ``bench.json`` and ``bench.png`` under ``out`` and return the results.
+    A policy may also be any name ``agents.registry`` knows; an unknown one is a ValueError before
+    anything runs."""
     names = ["baseline"] + [str(p) for p in (policies if policies is not None else shipped_policies())]
     names += ["oracle"] if oracle else []
+    for name in names:
+        check_policy_name(name)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     results = []
     t0 = time.time()
     for env_id in PICK_ENVS:
@@ -64,7 +69,7 @@ def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str |
                    "+episodes only it picked / -episodes only the controller picked, and the exact McNemar "
                    "p-value of that split.\n\n")
     if oracle:
-        header += (f"\"{ORACLE_ROW}\" is `berry_env/oracle.py`, which reads the true poses of the target and its "
+        header += (f"\"{ORACLE_ROW}\" is `baselines/oracle.py`, which reads the true poses of the target and its "
                    "peduncle: a reference for what perfect perception reaches, not a policy the device could run.\n\n")
     (out / "bench.md").write_text(header + table + "\n")
     (out / "bench.json").write_text(json.dumps({"command": command, "episodes": episodes, "seed": seed,

@@ -1,5 +1,6 @@
 """One evaluator for every policy: the paper's controller, random actions, the privileged
-oracle, or a trained stable-baselines3 model, all through SB3's ``predict`` interface.
+oracle, or a trained stable-baselines3 model, all through SB3's ``predict`` interface; a
+policy is named as ``agents.registry`` names it (``make_policy``, re-exported here).
 
 Episode k of an evaluation runs with ``reset(seed=seed + k)`` and a policy reset
 for that episode (a random policy's action space is seeded with the same seed),
@@ -25,29 +26,16 @@ Two runs on the same seeds are compared episode by episode with ``paired_compari
 from __future__ import annotations
 
 import json
-import math
 import multiprocessing as mp
-import os
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
+from agents.registry import make_policy
+from agents.stats import mcnemar_exact_p, wilson_interval
 from berry_env.fingerprint import run_fingerprinted
-
-BUILTIN_POLICIES = ("baseline", "random", "oracle")
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> list[float]:
-    """95 % Wilson score interval [low, high] for a binomial proportion."""
-    if n <= 0:
-        return [0.0, 1.0]
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return [max(0.0, centre - half), min(1.0, centre + half)]
 
 
 def paired_comparison(records: list[dict], reference: list[dict], key: str = "damage_free_success") -> dict:
@@ -62,149 +50,8 @@ def paired_comparison(records: list[dict], reference: list[dict], key: str = "da
                          f"from seed {seeds[:1]} and {len(ref_seeds)} from seed {ref_seeds[:1]}")
     only = sum(1 for a, b in zip(records, reference) if a[key] and not b[key])
     only_ref = sum(1 for a, b in zip(records, reference) if b[key] and not a[key])
-    n, k = only + only_ref, min(only, only_ref)
-    p = min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n) if n else 1.0
-    return {"key": key, "only_policy": only, "only_reference": only_ref, "p_value": p}
+    return {"key": key, "only_policy": only, "only_reference": only_ref, "p_value": mcnemar_exact_p(only, only_ref)}
 
-
-class RandomPolicy:
-    """Uniform random actions from the env's action space, seeded per episode."""
-
-    def __init__(self, env) -> None:
-        self.env = env
-
-    def seed(self, seed: int) -> None:
-        self.env.action_space.seed(seed)
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        return self.env.action_space.sample(), state
-
-
-_POLICY_MODULES = {"sb3_contrib.tqc": "tqc", "sb3_contrib.ppo_recurrent": "recurrentppo",
-                   "stable_baselines3.sac": "sac", "stable_baselines3.td3": "td3"}
-"""Which algorithm a model zip's policy class (its module, as the zip records it) belongs to, where
-the class is that algorithm's own (PPO's and A2C's is SB3's common ``ActorCriticPolicy``)."""
-
-
-def _algo_of_zip(path: str) -> str | None:
-    """The algorithm a model zip was trained with: the ``algo`` of the training config saved beside
-    it, else the one its policy class belongs to (``_POLICY_MODULES``), else None."""
-    import zipfile
-
-    algo = model_config(path).get("algo")
-    if algo:
-        return str(algo).lower()
-    try:
-        with zipfile.ZipFile(path if path.endswith(".zip") else path + ".zip") as z:
-            module = json.loads(z.read("data"))["policy_class"].get("__module__", "")
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
-        return None
-    return next((a for prefix, a in _POLICY_MODULES.items() if module.startswith(prefix)), None)
-
-
-def load_sb3_model(path: str):
-    """Load an SB3 (or sb3-contrib) model zip as the algorithm it was trained with (``_algo_of_zip``),
-    or, where that is not known, as the first algorithm that loads it.  (SB3's ``load`` builds the
-    model with the policy class the zip records, so ``SAC.load`` of a TQC zip succeeds and gives a
-    SAC holding a TQC policy: the algorithm has to be known, not guessed by trying.)"""
-    known = _algo_of_zip(path)
-    if known is not None:
-        from agents.train import _algo  # the training's own table of algorithm names
-
-        try:
-            algo = _algo(known)
-        except ValueError:  # a name training does not know: try them all below
-            algo = None
-        if algo is not None:
-            return algo.load(path, device="cpu")
-    from stable_baselines3 import A2C, DDPG, PPO, SAC, TD3
-
-    candidates = [PPO, SAC, TD3, A2C, DDPG]
-    try:
-        from sb3_contrib import TQC, RecurrentPPO
-
-        candidates += [TQC, RecurrentPPO]
-    except ImportError:
-        pass
-    errors = []
-    for algo in candidates:
-        try:
-            return algo.load(path, device="cpu")
-        except Exception as exc:  # each wrong algorithm raises something different
-            errors.append(f"{algo.__name__}: {type(exc).__name__}")
-    raise ValueError(f"{path!r} is not a stable-baselines3 model zip this evaluator can load ({'; '.join(errors)})")
-
-
-def model_config(path: str) -> dict:
-    """The training config saved beside a model: ``<name>.yaml`` next to ``<name>.zip``, or the
-    run folder's ``config.yaml`` (for ``best/best_model.zip`` and checkpoints); {} if none."""
-    import yaml
-    from pathlib import Path
-
-    p = Path(path if path.endswith(".zip") else path + ".zip")
-    for candidate in (p.with_suffix(".yaml"), p.parent / "config.yaml", p.parent.parent / "config.yaml"):
-        if candidate.is_file():
-            return yaml.safe_load(candidate.read_text()) or {}
-    return {}
-
-
-def make_policy(spec: str, env, controller_overrides: dict | None = None, backend: str | None = None):
-    """``baseline``, ``random``, ``oracle``, or a path to an SB3 model zip.
-
-    ``controller_overrides`` are settings of ``configs/baseline.yaml`` for the baseline (e.g.
-    ``{"target_x_mm": 4.0}``).  ``backend`` is how an SB3 model computes its actions
-    (``agents.portable_policy.inference_policy``): ``portable``, the same bits on every CPU, or
-    ``torch``, the model's own ``predict``; None: ``$BERRY_POLICY_BACKEND``, else ``portable``."""
-    if controller_overrides and spec != "baseline":
-        raise ValueError(f"controller_overrides apply to the baseline only, not to {spec!r}")
-    if spec == "baseline":
-        inner = env.unwrapped
-        if env.action_space.shape == (7,):  # Harvest-v0
-            return _HarvestBaseline(inner, controller_overrides)
-        from baselines import ControllerConfig, PaperController
-
-        return PaperController(ControllerConfig.load(**(controller_overrides or {})), geometry=inner.geometry,
-                               ir_spec=inner.ir_spec, calibration=inner.world.calibration)
-    if spec == "random":
-        return RandomPolicy(env)
-    if spec == "oracle":
-        from berry_env.oracle import OraclePolicy
-
-        return OraclePolicy(env)
-    if os.path.exists(spec) or os.path.exists(spec + ".zip"):
-        from agents.portable_policy import inference_policy
-
-        model = load_sb3_model(spec)
-        meta = model_config(spec)
-        if meta.get("residual"):
-            from agents.residual import ResidualAgent
-
-            return ResidualAgent(model, env, float(meta.get("residual_scale", 0.5)), backend=backend)
-        return inference_policy(model, backend)
-    raise ValueError(f"unknown policy {spec!r}: use one of {list(BUILTIN_POLICIES)} or a path to an SB3 model zip")
-
-
-class _HarvestBaseline:
-    """The Harvest controller, rebuilt each episode with that episode's container capacity."""
-
-    def __init__(self, inner, controller_overrides: dict | None = None) -> None:
-        self.inner = inner
-        self.overrides = controller_overrides or {}
-        self.ctl = None
-
-    def reset(self, index: int = 0) -> None:
-        self.ctl = None
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        from baselines import ControllerConfig
-        from baselines.harvest_controller import HarvestController
-
-        if self.ctl is None:
-            w = self.inner.world
-            self.ctl = HarvestController(ControllerConfig.load(**self.overrides), geometry=self.inner.geometry,
-                                         ir_spec=self.inner.ir_spec,
-                                         calibration=w.calibration, capacity=w.scene.container_capacity)
-        return self.ctl.predict(observation, state, None, deterministic)
 
 
 @dataclass
@@ -246,7 +93,7 @@ def run_episode(env, policy, seed: int) -> dict:
 def _worker(job: _Job) -> list[dict]:
     env = gym.make(job.env_id, **job.env_kwargs)
     try:
-        policy = make_policy(job.policy, env, job.controller_overrides)
+        policy = make_policy(job.policy, env, controller_overrides=job.controller_overrides or None)
         return [run_episode(env, policy, s) for s in job.seeds]
     finally:
         env.close()
@@ -292,7 +139,7 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
     if workers == 1:
         env = gym.make(env_id, **env_kwargs)
         try:
-            pol = make_policy(policy, env, controller_overrides)
+            pol = make_policy(policy, env, controller_overrides=controller_overrides or None)
             for s in seeds:
                 records.append(run_episode(env, pol, s))
                 if bar:

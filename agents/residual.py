@@ -28,7 +28,7 @@ RESIDUAL_DIMS = 3  # motion x, y, z; never the opening or the cut
 
 def _controller_for(env) -> PaperController:
     inner = env.unwrapped
-    return PaperController(geometry=inner.geometry, ir_spec=inner.ir_spec, calibration=inner.world.calibration)
+    return PaperController(geometry=inner.geometry, ir_spec=inner.ir_spec, calibration=inner.ir_sensors.calibration)
 
 
 def augment(obs: np.ndarray, phase: Phase, base_action: np.ndarray) -> np.ndarray:

@@ -46,6 +46,8 @@ import gymnasium as gym
 import yaml
 
 import berry_env  # noqa: F401
+from agents.algorithms import algorithm_class
+from berry_env.config import load_yaml
 from berry_env.vector import DEFAULT_POLL_S, PIPE_ERRORS, check_poll_s
 
 TRAIN_KEYS = {
@@ -68,8 +70,7 @@ class WorkerCrashedError(RuntimeError):
 
 def load_config(path: str | Path) -> dict:
     """Read and check a training YAML; unknown keys are an error naming them."""
-    with open(path, encoding="utf-8") as fh:
-        cfg = yaml.safe_load(fh) or {}
+    cfg = load_yaml(path)
     unknown = sorted(set(cfg) - TRAIN_KEYS)
     if unknown:
         raise ValueError(f"{path}: unknown key(s) {unknown}; valid keys: {sorted(TRAIN_KEYS)}")
@@ -107,21 +108,6 @@ def make_env(env_id: str, env_kwargs: dict, residual: bool, residual_scale: floa
 
         env = ResidualWrapper(env, residual_scale)
     return env
-
-
-def _algo(name: str):
-    import stable_baselines3 as sb3
-
-    table = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C}
-    try:
-        import sb3_contrib
-
-        table.update({"tqc": sb3_contrib.TQC, "recurrentppo": sb3_contrib.RecurrentPPO})
-    except ImportError:
-        pass
-    if name.lower() not in table:
-        raise ValueError(f"unknown algo {name!r}; available: {sorted(table)}")
-    return table[name.lower()]
 
 
 def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None, force_subproc: bool = False):
@@ -306,7 +292,7 @@ def train(cfg: dict, resume: str | None = None, progress_bar: bool = True, confi
     env = build_vec_env(cfg, cfg["n_envs"], cfg["seed"], out / "monitor")
     # the same VecEnv class as training (SB3's EvalCallback warns otherwise)
     eval_env = build_vec_env(cfg, 1, cfg["eval_seed"], None, force_subproc=cfg["n_envs"] > 1)
-    algo = _algo(cfg["algo"])
+    algo = algorithm_class(cfg["algo"])
     if resume:
         model = algo.load(resume, env=env, device=cfg["device"], tensorboard_log=str(out / "tb"))
         _load_replay_buffer(model, resume)

@@ -1,11 +1,12 @@
 """SB3's ``SubprocVecEnv`` with workers that poll their pipe before they sleep on it, and that
 say when they could not build their env.
 
-``PollingSubprocVecEnv`` is ``SubprocVecEnv`` with SB3's own worker function reading its
-commands through ``berry_env.vector.PollingConnection`` (see ``berry_env/vector.py`` for
-why a sleeping worker is slow on a virtual machine, and what polling costs).  Commands,
-results and episodes are those of ``SubprocVecEnv``; the start-up follows SB3's
-(forkserver where the platform has it, else spawn).
+``PollingSubprocVecEnv`` is ``SubprocVecEnv`` with a worker function (:func:`subproc_worker`,
+the same commands and replies as SB3's own) reading its commands through
+``berry_env.vector.PollingConnection`` (see ``berry_env/vector.py`` for why a sleeping worker
+is slow on a virtual machine, and what polling costs).  Commands, results and episodes are
+those of ``SubprocVecEnv``; the start-up follows SB3's (forkserver where the platform has it,
+else spawn).
 
 One more difference: each worker reports whether it built its env.  Where SB3's
 ``SubprocVecEnv`` only sees a broken pipe when a worker's env constructor raises (a
@@ -18,13 +19,12 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import traceback
-import types
 from collections.abc import Callable
 
 import gymnasium as gym
+from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper
-from stable_baselines3.common.vec_env.subproc_vec_env import _worker
 
 from berry_env.vector import DEFAULT_POLL_S, PIPE_ERRORS, PollingConnection, check_poll_s
 
@@ -45,9 +45,13 @@ class WorkerEnvBuildError(RuntimeError):
 
 
 def _build_and_report(env_fn: Callable[[], gym.Env], remote) -> gym.Env:
-    """Build the worker's env and tell the main process how that went (before SB3's worker loop)."""
+    """Build the worker's env and tell the main process how that went (before the worker loop).
+    An env that is not a ``gymnasium.Env`` is a failure to build it (a TypeError naming its type)."""
     try:
         env = env_fn()
+        if not isinstance(env, gym.Env):
+            raise TypeError(f"the env function returned a {type(env).__module__}.{type(env).__qualname__}, "
+                            "not a gymnasium.Env")
     except BaseException as exc:
         with contextlib.suppress(Exception):
             remote.send((_FAILED, type(exc).__name__, str(exc), traceback.format_exc()))
@@ -56,11 +60,68 @@ def _build_and_report(env_fn: Callable[[], gym.Env], remote) -> gym.Env:
     return env
 
 
+def subproc_worker(remote, parent_remote, env_fn: Callable[[], gym.Env]) -> None:
+    """The loop of a ``SubprocVecEnv`` worker process: build the env with ``env_fn``, then answer
+    the main process's commands on ``remote`` until ``close`` or the pipe closes, as SB3's own
+    worker does (``step`` resets a finished episode and returns its last observation as
+    ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` says whether it was cut
+    short; ``reset``, ``render``, ``close``, ``get_spaces``, ``env_method``, ``get_attr``,
+    ``has_attr``, ``set_attr``, ``is_wrapped``).  ``parent_remote`` is the main process's end of
+    the pipe, closed here first."""
+    parent_remote.close()
+    env = env_fn()
+    reset_info: dict | None = {}
+    while True:
+        try:
+            cmd, data = remote.recv()
+            if cmd == "step":
+                observation, reward, terminated, truncated, info = env.step(data)
+                done = terminated or truncated
+                info["TimeLimit.truncated"] = truncated and not terminated
+                if done:  # keep the last observation for the caller, then start the next episode
+                    info["terminal_observation"] = observation
+                    observation, reset_info = env.reset()
+                remote.send((observation, reward, done, info, reset_info))
+            elif cmd == "reset":
+                maybe_options = {"options": data[1]} if data[1] else {}
+                observation, reset_info = env.reset(seed=data[0], **maybe_options)
+                remote.send((observation, reset_info))
+            elif cmd == "render":
+                remote.send(env.render())
+            elif cmd == "close":
+                env.close()
+                remote.close()
+                break
+            elif cmd == "get_spaces":
+                remote.send((env.observation_space, env.action_space))
+            elif cmd == "env_method":
+                method = env.get_wrapper_attr(data[0])
+                remote.send(method(*data[1], **data[2]))
+            elif cmd == "get_attr":
+                remote.send(env.get_wrapper_attr(data))
+            elif cmd == "has_attr":
+                try:
+                    env.get_wrapper_attr(data)
+                    remote.send(True)
+                except AttributeError:
+                    remote.send(False)
+            elif cmd == "set_attr":
+                remote.send(setattr(env, data[0], data[1]))
+            elif cmd == "is_wrapped":
+                remote.send(is_wrapped(env, data))
+            else:
+                raise NotImplementedError(f"`{cmd}` is not implemented in the worker")
+        except EOFError:
+            break
+        except KeyboardInterrupt:
+            break
+
+
 def _polling_worker(remote, parent_remote, env_fn_wrapper, poll_s: float) -> None:
-    """SB3's worker, reading its commands through a ``PollingConnection``, building its env
-    through ``_build_and_report``."""
-    build = types.SimpleNamespace(var=lambda: _build_and_report(env_fn_wrapper.var, remote))
-    _worker(PollingConnection(remote, poll_s), parent_remote, build)
+    """:func:`subproc_worker`, reading its commands through a ``PollingConnection``, building its
+    env through ``_build_and_report``."""
+    subproc_worker(PollingConnection(remote, poll_s), parent_remote,
+                   lambda: _build_and_report(env_fn_wrapper.var, remote))
 
 
 class PollingSubprocVecEnv(SubprocVecEnv):

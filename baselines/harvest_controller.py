@@ -16,7 +16,7 @@ import numpy as np
 from baselines.paper_controller import ControllerConfig, PaperController
 from berry_env import portable_math as pm
 from berry_env.berry.shape import BerryShape
-from berry_env.envs.pick_env import DEFAULT_OBS_SIZE, decode_observation
+from berry_env.observation import DEFAULT_OBS_SIZE, HARVEST, decode_observation
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.sim.specs import MountSpec
 from berry_env.units import mm
@@ -55,7 +55,7 @@ class HarvestController:
             raise ValueError("HarvestController drives one env: pass one observation of shape (15,)")
         if episode_start is not None and np.atleast_1d(episode_start)[0]:
             self.reset()
-        fill, remaining = obs[DEFAULT_OBS_SIZE], obs[DEFAULT_OBS_SIZE + 1]
+        fill, remaining = obs[HARVEST["container_fill"]][0], obs[HARVEST["targets_left"]][0]
         if self.remaining is not None and remaining < self.remaining:  # a cut ran: next target
             self.picker.reset(0)
             full = self.capacity is not None and fill * self.capacity >= self.capacity

@@ -25,15 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from berry_env import portable_math as pm
-from berry_env.config import _load_yaml, config_dir, require_finite_numbers
-from berry_env.envs.pick_env import decode_observation
+from berry_env.config import config_dir, load_yaml, require_finite_numbers
+from berry_env.observation import STATE, decode_observation
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import finger_angle, servo_angle_for_opening
 from berry_env.perception.ir_sensor import IRCalibration, IRSensorSpec
 from berry_env.perception.localisation import locate_section
 from berry_env.perception.stem_length import section_height, stem_offset_z
 from berry_env.sim.specs import MountSpec, SimSpec
-from berry_env.sim.world import CALIBRATION_SEED
 from berry_env.units import mm
 
 CONFIG_PATH = config_dir() / "baseline.yaml"
@@ -72,7 +71,7 @@ class ControllerConfig:
     @classmethod
     def load(cls, path: str | Path = CONFIG_PATH, **overrides) -> ControllerConfig:
         """Read the YAML, apply keyword overrides; unknown keys are an error naming them."""
-        values = dict(_load_yaml(Path(path)))
+        values = dict(load_yaml(Path(path)))
         values.update(overrides)
         valid = set(cls.__dataclass_fields__)
         unknown = sorted(set(values) - valid)
@@ -128,7 +127,7 @@ class PaperController:
         self.config = config or ControllerConfig.load()
         self.geometry = geometry
         self.ir_spec = ir_spec or IRSensorSpec()
-        self.calibration = calibration or IRCalibration.measure(np.random.default_rng(CALIBRATION_SEED), self.ir_spec)
+        self.calibration = calibration or IRCalibration.device(self.ir_spec)
         self.dt = SimSpec().control_period
         self.action_scale = MountSpec().search_speed
         self._states: list[_EnvState] = []
@@ -173,9 +172,9 @@ class PaperController:
     def sense(self, obs: np.ndarray):
         """(section estimate, beam distances [m], finger angle [rad]) from one observation."""
         g = self.geometry
-        counts = obs[0:3] * self.ir_spec.adc_full_scale
+        counts = obs[STATE["ir_counts"]] * self.ir_spec.adc_full_scale
         distances = np.asarray(self.calibration.distance(counts))
-        phi = float(np.clip(obs[3] * g.max_servo_angle, g.min_servo_angle, g.max_servo_angle))
+        phi = float(np.clip(obs[STATE["servo_angle"]][0] * g.max_servo_angle, g.min_servo_angle, g.max_servo_angle))
         theta = float(finger_angle(max(phi, 0.0), g))
         return locate_section(distances, theta, g), distances, theta
 

@@ -133,7 +133,7 @@ def run_cases(selected: list[dict]) -> dict[str, dict]:
     import gymnasium as gym
 
     import berry_env  # noqa: F401
-    from agents.evaluation import make_policy
+    from agents.registry import make_policy
     from berry_env.fingerprint import run_fingerprinted
 
     out = {}

@@ -34,7 +34,8 @@ import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
 from agents.bench import BENCH_SEED, shipped_policies
-from agents.evaluation import make_policy, paired_comparison, run_episode
+from agents.evaluation import paired_comparison, run_episode
+from agents.registry import make_policy
 from agents.residual import RESIDUAL_DIMS, ResidualAgent
 
 RESIDUAL_SCALE = 0.3
@@ -42,7 +43,7 @@ RESIDUAL_SCALE = 0.3
 
 DEFAULT_SIGMA = 0.0175
 """[-] default noise std per axis, as a share of the correction range: Gaussian noise of this std
-has a mean absolute value of 0.014, the shipped TQC policy's mean correction (measured, stop 16)."""
+has a mean absolute value of 0.014, the shipped TQC policy's mean correction (measured)."""
 
 
 class _Noise:

@@ -99,7 +99,7 @@ def _child_actions(args) -> int:
     import torch
 
     torch.set_num_threads(args.threads)
-    from agents.evaluation import load_sb3_model
+    from agents.algorithms import load_sb3_model
     from agents.portable_policy import inference_policy
 
     policy = inference_policy(load_sb3_model(args.policy), args.backend)
@@ -240,7 +240,7 @@ def measure_bench(episodes: int, seed: int) -> dict:
 
 def measure_speed(calls: int) -> dict:
     """Microseconds per ``predict`` call (batch 1, median of 5 runs of ``calls`` calls) with each backend."""
-    from agents.evaluation import load_sb3_model
+    from agents.algorithms import load_sb3_model
     from agents.portable_policy import PortablePolicy
 
     obs = collect_observations(calls)

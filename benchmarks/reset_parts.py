@@ -5,8 +5,8 @@
 A reset draws the scene (``sample_scene``, NumPy), puts it into Bullet (``BerryWorld._recycle``:
 the last episode's bodies parked, one collision pass and one step, ``restoreState``; then every
 berry and leaf scaled, weighed and hung, and the gripper reset), has the camera detect the target
-(``BerryWorld._detect``: its occlusion rays, and for Harvest-v0 one detection per ripe berry) and
-takes the first IR sample.  Each stage is timed by wrapping the function that does it (the
+(``berry_env.perception.camera.detect``: its occlusion rays, and for Harvest-v0 one detection per
+ripe berry) and takes the first IR sample (``IRSensorArray.sample``).  Each stage is timed by wrapping the function that does it (the
 wrappers add about 1 us a call); "the rest" is the reset's own time less the stages (the env's
 observation and info, the RNG seeding).  Each id is measured ``--rounds`` times, the ids taking
 turns, and the table gives the median round of each figure.
@@ -23,18 +23,20 @@ import gymnasium as gym
 import numpy as np
 
 import berry_env
-import berry_env.envs.harvest_env as harvest_env
-import berry_env.envs.pick_env as pick_env
+import berry_env.envs.base as env_base
+import berry_env.perception.ir_array as ir_array
 import berry_env.sim.world as world
+import berry_env.tasks.base as task_base
+import berry_env.tasks.harvest as harvest_task
 
 STAGES = {
-    "scene drawn (NumPy)": [(pick_env, "sample_scene"), (harvest_env, "sample_scene")],
+    "scene drawn (NumPy)": [(env_base, "sample_scene")],
     "Bullet: last episode cleared, state restored": [(world.BerryWorld, "_recycle")],
     "Bullet: berries placed": [(world, "place_berry")],
     "Bullet: leaves placed": [(world, "place_leaf")],
     "Bullet: gripper reset": [(world.GripperBody, "reset")],
-    "camera detection (occlusion rays)": [(world.BerryWorld, "_detect")],
-    "IR sample": [(world.BerryWorld, "ir_sample")],
+    "camera detection (occlusion rays)": [(task_base, "detect"), (harvest_task, "detect")],
+    "IR sample": [(ir_array.IRSensorArray, "sample")],
 }
 
 

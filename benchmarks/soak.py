@@ -11,12 +11,11 @@ whenever fewer than ``step * resets / steps`` resets have been made: every 10 st
 the defaults), so one run reaches both totals; resets left over at the end (more
 resets than steps asked for) are made back to back.  The run's first reset is counted.
 
-RSS (resident set size, from ``/proc/self/statm``; elsewhere the peak RSS from
-``resource``) is sampled every ``--sample-every`` steps, at the end of the warm-up
-(the first ``--warmup-resets`` resets) and at the end.  Growth is measured from the
-end of the warm-up: the warm-up is where the one-off allocations happen (module
-imports' lazy caches, pybullet's body pool and shape caches reaching the largest scene
-drawn, malloc arenas reaching their working size).  The run PASSES when
+RSS (resident set size, from ``psutil``) is sampled every ``--sample-every`` steps, at
+the end of the warm-up (the first ``--warmup-resets`` resets) and at the end.  Growth is
+measured from the end of the warm-up: the warm-up is where the one-off allocations
+happen (module imports' lazy caches, pybullet's body pool and shape caches reaching the
+largest scene drawn, malloc arenas reaching their working size).  The run PASSES when
 
 * the peak RSS after the warm-up is at most ``RSS_GROWTH_BOUND_MB`` above the RSS at
   the end of the warm-up, and
@@ -39,6 +38,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
+import psutil
 import pybullet
 
 import berry_env  # noqa: F401  (registers the berry_env ids)
@@ -59,19 +59,11 @@ RSS_RATE_BOUND_MB_PER_1000 = 1.0
 """[MB per 1000 resets] the most steady growth (1 kB a reset; see ``RSS_GROWTH_BOUND_MB``)."""
 
 CUT_INDEX = 4
-_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
 
 
 def rss_mb() -> float:
-    """[MB] this process's resident set size now (Linux); elsewhere its peak RSS (``resource``)."""
-    try:
-        with open("/proc/self/statm", encoding="ascii") as fh:
-            return int(fh.read().split()[1]) * _PAGE / 1e6
-    except (OSError, ValueError, IndexError):
-        import resource
-
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        return peak / 1e6 if sys.platform == "darwin" else peak / 1e3  # bytes on macOS, kB on Linux
+    """[MB] this process's resident set size now."""
+    return psutil.Process().memory_info().rss / 1e6
 
 
 def rss_growth(samples: list[dict], baseline_resets: int) -> dict:

@@ -30,7 +30,7 @@ whatever else runs on the machine).  Env ids without a ``module:`` prefix are ma
 ``berry_env:ID`` or ``panda_gym:ID`` (as ``functools.partial(gym.make, ...)``), so a
 forkserver worker imports the package that registers the id.
 
-Target (the issue): 2 workers at least ``TARGET_SPEEDUP`` (1.8) times 1 worker of the
+Target: 2 workers at least ``TARGET_SPEEDUP`` (1.8) times 1 worker of the
 same kind, for the kinds with worker processes (AsyncVectorEnv, SubprocVecEnv).  The
 main process needs CPU too: it draws the actions, pickles them to the workers and
 unpickles and batches the observations, and it waits on pipes.  On a 2-core machine
@@ -39,7 +39,7 @@ all the same: the 1-worker row pays for every sleep of the main process and its 
 on their pipes (see "a step after idling" below), and with 2 polling workers both
 cores stay busy.  CPU columns, over the best repeat's wall time (100% = one core busy): ``main
 CPU`` this process, ``workers CPU`` its worker processes together, ``others CPU`` every
-other process on the machine (from /proc/stat): a speed-up missed while others use a
+other process on the machine (from its CPU times): a speed-up missed while others use a
 core says the machine was shared, not that the vector env does not scale.
 
 Two measurements of the machine itself follow the table, for each env id:
@@ -66,11 +66,12 @@ import time
 
 import gymnasium as gym
 import numpy as np
+import psutil
 
 import berry_env  # noqa: F401  (registers the berry_env ids)
 
 TARGET_SPEEDUP = 1.8
-"""2 workers vs 1 worker of the same kind (the issue's target)."""
+"""2 workers vs 1 worker of the same kind: the speed-up the vector envs are expected to reach."""
 
 DEFAULT_ENVS = ("berry_env/PickDense-v0", "PandaPickAndPlace-v3")
 CUT_INDEX = 4
@@ -124,25 +125,22 @@ def machine() -> dict:
     }
 
 
-_TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+_NOT_BUSY = ("idle", "iowait", "guest", "guest_nice")
+"""Fields of ``psutil.cpu_times`` that are not time a core was busy (guest and guest_nice time are
+already counted in user and nice)."""
 
 
 def cpu_snapshot(pids: list[int]) -> tuple[float, float, float]:
-    """(CPU seconds of the whole machine busy, of this process, of the processes ``pids``), from /proc;
-    NaN for what cannot be read (not Linux)."""
-    try:
-        with open("/proc/stat", encoding="utf-8") as fh:
-            fields = [int(x) for x in fh.readline().split()[1:]]
-        busy = (sum(fields[:8]) - fields[3] - fields[4]) / _TICK  # all but idle and iowait
-    except (OSError, ValueError, IndexError):
-        busy = float("nan")
+    """(CPU seconds of the whole machine busy, of this process, of the processes ``pids``), from
+    ``psutil``; the processes' figure is NaN if one of them cannot be read (ended, not permitted)."""
+    times = psutil.cpu_times()
+    busy = sum(getattr(times, f) for f in times._fields if f not in _NOT_BUSY)  # all but idle and iowait
     workers = 0.0
     for pid in pids:
         try:
-            with open(f"/proc/{pid}/stat", encoding="utf-8") as fh:
-                rest = fh.read().rsplit(")", 1)[1].split()
-            workers += (int(rest[11]) + int(rest[12])) / _TICK  # utime, stime
-        except (OSError, ValueError, IndexError):
+            t = psutil.Process(pid).cpu_times()
+            workers += t.user + t.system
+        except psutil.Error:
             workers = float("nan")
     return busy, time.process_time(), workers
 

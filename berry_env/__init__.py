@@ -14,8 +14,10 @@ import gymnasium as gym
 
 __version__ = "0.1.0"
 
-MAX_EPISODE_STEPS = 300
-"""Env steps of 50 ms in an episode: 15 s of sim time."""
+from berry_env.tasks import HARVEST_TIME_LIMIT_S, PICK_TIME_LIMIT_S, episode_steps
+
+MAX_EPISODE_STEPS = episode_steps(PICK_TIME_LIMIT_S)
+"""Env steps of 50 ms in a Pick episode (300: ``berry_env.tasks.PICK_TIME_LIMIT_S``, 15 s)."""
 
 _PICK_SCENES = {
     "PickIsolated": "pick_isolated",
@@ -25,8 +27,8 @@ _PICK_SCENES = {
 
 PICK_ENV_IDS: tuple[str, ...] = tuple(f"berry_env/{name}-v0" for name in _PICK_SCENES)
 HARVEST_ENV_ID = "berry_env/Harvest-v0"
-HARVEST_MAX_EPISODE_STEPS = 1800
-"""Env steps of 50 ms in a Harvest episode: 90 s of sim time."""
+HARVEST_MAX_EPISODE_STEPS = episode_steps(HARVEST_TIME_LIMIT_S)
+"""Env steps of 50 ms in a Harvest episode (1800: ``berry_env.tasks.HARVEST_TIME_LIMIT_S``, 90 s)."""
 
 ENV_IDS: tuple[str, ...] = (*PICK_ENV_IDS, HARVEST_ENV_ID)
 
@@ -48,4 +50,4 @@ if HARVEST_ENV_ID not in gym.registry:
         kwargs={"scene": "harvest"},
     )
 
-__all__ = ["ENV_IDS", "HARVEST_ENV_ID", "MAX_EPISODE_STEPS", "PICK_ENV_IDS", "__version__"]
+__all__ = ["ENV_IDS", "HARVEST_ENV_ID", "HARVEST_MAX_EPISODE_STEPS", "MAX_EPISODE_STEPS", "PICK_ENV_IDS", "__version__"]

@@ -17,15 +17,13 @@ import copy
 import math
 import numbers
 import os
+import re
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-try:  # pyyaml when it is there (it comes with the train extra); a subset parser otherwise
-    import yaml
-except ImportError:  # pragma: no cover - exercised by tests through _parse_flat_yaml
-    yaml = None
+import yaml
 
 # key -> kind; "range" = [low, high] numbers, "irange" = [low, high] integers,
 # "fraction" = a number in [0, 1], "number" = a finite number, "positive" = > 0,
@@ -62,6 +60,10 @@ SCENE_SCHEMA: dict[str, str] = {
     "drop_height_mm": "positive",
 }
 
+CALIBRATIONS = ("measured", "ideal")
+"""The IR calibrations ``configs/sensors.yaml``'s ``calibration`` may name: ``measured`` (the device's
+own calibration run, ``IRCalibration.device``) or ``ideal`` (the model's noise-free table)."""
+
 SENSOR_SCHEMA: dict[str, str] = {
     "led_filter": "bool",
     "read_noise": "number",
@@ -69,7 +71,7 @@ SENSOR_SCHEMA: dict[str, str] = {
     "signal_at_peak": "positive",
     "falloff_exponent": "positive",
     "adc_full_scale": "int",
-    "calibration": "choice:measured,ideal",
+    "calibration": "choice:" + ",".join(CALIBRATIONS),
 }
 
 # key -> (low, high, why): every value (both ends of a range) must lie in [low, high]; a low
@@ -120,52 +122,42 @@ def config_dir() -> Path:
     return Path(str(resources.files("berry_env") / "configs"))
 
 
-def _parse_scalar(text: str):
-    t = text.strip()
-    if t in ("true", "True"):
-        return True
-    if t in ("false", "False"):
-        return False
-    if t in ("null", "~", ""):
-        return None
-    if len(t) >= 2 and t[0] == t[-1] and t[0] in "'\"":
-        return t[1:-1]
-    try:
-        return int(t)
-    except ValueError:
-        pass
-    try:
-        return float(t)
-    except ValueError:
-        return t
+class YamlLoader(yaml.SafeLoader):
+    """PyYAML's ``SafeLoader`` (YAML 1.1) that also reads YAML 1.2 floats written with an
+    exponent and no dot (``1e-3``, ``5E+4``, ``-2e6``) as floats, not strings."""
 
 
-def _parse_flat_yaml(text: str, where: str) -> dict:
-    """The YAML subset of berry_env's scene and sensor files: one ``key: value`` a line, values
-    scalars or flow lists ``[a, b]``, ``#`` comments.  So that ``berry_env`` needs no pyyaml."""
-    out: dict = {}
-    for n, raw in enumerate(text.splitlines(), 1):
-        line = raw.split("#", 1)[0].rstrip()
-        if not line.strip():
-            continue
-        if line[0].isspace() or ":" not in line:
-            raise ValueError(f"{where}:{n}: only flat 'key: value' lines are supported without pyyaml: {raw!r}")
-        key, value = line.split(":", 1)
-        value = value.strip()
-        if value.startswith("[") and value.endswith("]"):
-            inner = value[1:-1].strip()
-            out[key.strip()] = [_parse_scalar(v) for v in inner.split(",")] if inner else []
-        else:
-            out[key.strip()] = _parse_scalar(value)
-    return out
+YamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+$"),
+    list("-+.0123456789"),
+)
 
 
-def _load_yaml(path: Path) -> dict:
+def load_yaml(path: str | os.PathLike) -> dict:
+    """The mapping at the top level of the YAML file ``path`` ({} for an empty file).
+
+    Read with :class:`YamlLoader`, PyYAML's safe loader (YAML 1.1, no Python objects), so:
+
+    * ``true``/``false`` and also ``yes``/``no``, ``on``/``off`` (lower, Capitalised or UPPER
+      case) are booleans; quote them (``"yes"``) for the strings;
+    * ``#`` starts a comment only outside quotes: ``name: "a # b"`` is the string ``a # b``;
+    * a number with an exponent is a float with or without a dot (``1e-3``, ``1.0e-3``,
+      ``5E+4``), as in YAML 1.2; ``1_000`` is the integer 1000;
+    * ``null``, ``~`` and an empty value are None.
+
+    ValueError naming the file if its top level is anything but a mapping (a list, a scalar)
+    or it is not valid YAML.
+    """
     with open(path, encoding="utf-8") as fh:
-        text = fh.read()
-    data = (yaml.safe_load(text) if yaml is not None else _parse_flat_yaml(text, str(path))) or {}
+        try:
+            data = yaml.load(fh, Loader=YamlLoader)
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    if data is None:
+        return {}
     if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+        raise ValueError(f"{path}: expected a mapping (key: value lines) at the top level, got {type(data).__name__}")
     return data
 
 
@@ -278,7 +270,7 @@ def load_scene(name_or_path: str) -> dict:
         path = config_dir() / "scenes" / f"{name_or_path}.yaml"
         if not path.is_file():
             raise ValueError(f"unknown scene {name_or_path!r}; shipped scenes: {list(SCENE_NAMES)}")
-    cfg = validate(_load_yaml(path), SCENE_SCHEMA, str(path), complete=True)
+    cfg = validate(load_yaml(path), SCENE_SCHEMA, str(path), complete=True)
     check_scene(cfg, str(path))
     return cfg
 
@@ -290,7 +282,7 @@ def load_sensor(name_or_path: str = "sensors") -> dict:
     path = Path(name_or_path)
     if not path.suffix:
         path = config_dir() / f"{name_or_path}.yaml"
-    return validate(_load_yaml(path), SENSOR_SCHEMA, str(path), complete=True)
+    return validate(load_yaml(path), SENSOR_SCHEMA, str(path), complete=True)
 
 
 def merged(base: dict, overrides: dict | None, schema: dict[str, str], where: str) -> dict:

@@ -8,8 +8,10 @@ PickDense step after 0.4 ms asleep takes 1.5-1.9 times as long as one run back
 to back (``benchmarks/vec_scaling.py``).  A vector env waits for that in every
 step.
 
-``polling_worker`` is Gymnasium's own worker with one change: before each
-receive it polls the pipe, yielding the core to any other runnable process
+``polling_worker`` speaks the protocol of Gymnasium's own worker (the commands
+``reset``, ``reset-noop``, ``step``, ``close``, ``_call``, ``_setattr`` and
+``_check_spaces``, the autoreset modes and, from Gymnasium 1.4 on, the step
+semaphore) with one change: before each receive it polls the pipe, yielding the core to any other runnable process
 between polls (``os.sched_yield``), for at most ``poll_s`` seconds, and only then
 blocks as before.  The commands, their order and every result are unchanged, so
 episodes are the same as with the default worker; what it costs is up to
@@ -33,7 +35,9 @@ from __future__ import annotations
 import functools
 import math
 import os
+import sys
 import time
+import traceback
 from numbers import Real
 
 PIPE_ERRORS = (EOFError, BrokenPipeError, ConnectionResetError)
@@ -78,12 +82,92 @@ class PollingConnection:
 
 def polling_worker(index, env_fn, pipe, parent_pipe, shared_memory, error_queue, *rest,
                    poll_s: float = DEFAULT_POLL_S) -> None:
-    """Gymnasium's ``AsyncVectorEnv`` worker (its ``worker=`` argument, with the arguments of the
-    installed Gymnasium's own worker: ``rest`` is its autoreset mode, and from Gymnasium 1.4 on its
-    semaphore) reading its commands through a ``PollingConnection``; ``poll_s`` [s] as there."""
-    from gymnasium.vector.async_vector_env import _async_worker
+    """A worker for Gymnasium's ``AsyncVectorEnv`` (its ``worker=`` argument, called with the
+    arguments Gymnasium gives its own worker: ``rest`` is the autoreset mode and, from Gymnasium 1.4
+    on, the semaphore that limits how many workers step at once), reading its commands through a
+    ``PollingConnection`` that polls for ``poll_s`` [s]."""
+    from gymnasium.spaces.utils import is_space_dtype_shape_equiv
+    from gymnasium.vector import AutoresetMode
+    from gymnasium.vector.utils import write_to_shared_memory
 
-    _async_worker(index, env_fn, PollingConnection(pipe, poll_s), parent_pipe, shared_memory, error_queue, *rest)
+    autoreset_mode = rest[0] if rest else AutoresetMode.NEXT_STEP
+    semaphore = rest[1] if len(rest) > 1 else None
+    pipe = PollingConnection(pipe, poll_s)
+    env = env_fn()
+    observation_space, action_space = env.observation_space, env.action_space
+    autoreset, observation = False, None
+    parent_pipe.close()
+    try:
+        while True:
+            command, data = pipe.recv()
+            permit_held = semaphore is not None and command in ("reset", "step")
+            if permit_held:
+                semaphore.acquire()
+            try:
+                if command == "reset":
+                    observation, info = env.reset(**data)
+                    if shared_memory:
+                        write_to_shared_memory(observation_space, index, observation, shared_memory)
+                        observation = None
+                        autoreset = False
+                    if permit_held:  # released before ``send``, which waits for the main process
+                        permit_held = False
+                        semaphore.release()
+                    pipe.send(((observation, info), True))
+                elif command == "reset-noop":
+                    pipe.send(((observation, {}), True))
+                elif command == "step":
+                    if autoreset_mode == AutoresetMode.NEXT_STEP and autoreset:
+                        observation, info = env.reset()
+                        reward, terminated, truncated = 0, False, False
+                    else:
+                        observation, reward, terminated, truncated, info = env.step(data)
+                    if autoreset_mode == AutoresetMode.NEXT_STEP:
+                        autoreset = terminated or truncated
+                    elif autoreset_mode == AutoresetMode.SAME_STEP and (terminated or truncated):
+                        reset_observation, reset_info = env.reset()
+                        info = {"final_info": info, "final_obs": observation, **reset_info}
+                        observation = reset_observation
+                    elif autoreset_mode not in (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED):
+                        raise ValueError(f"Unexpected autoreset_mode: {autoreset_mode}")
+                    if shared_memory:
+                        write_to_shared_memory(observation_space, index, observation, shared_memory)
+                        observation = None
+                    if permit_held:
+                        permit_held = False
+                        semaphore.release()
+                    pipe.send(((observation, reward, terminated, truncated, info), True))
+                elif command == "close":
+                    pipe.send((None, True))
+                    break
+                elif command == "_call":
+                    name, args, kwargs = data
+                    if name in ("reset", "step", "close", "_setattr", "_check_spaces"):
+                        raise ValueError(f"Trying to call function `{name}` with `call`, use `{name}` directly instead.")
+                    attr = env.get_wrapper_attr(name)
+                    pipe.send((attr(*args, **kwargs) if callable(attr) else attr, True))
+                elif command == "_setattr":
+                    name, value = data
+                    env.set_wrapper_attr(name, value)
+                    pipe.send((None, True))
+                elif command == "_check_spaces":
+                    obs_mode, single_obs_space, single_action_space = data
+                    same_obs = (single_obs_space == observation_space if obs_mode == "same"
+                                else is_space_dtype_shape_equiv(single_obs_space, observation_space))
+                    pipe.send(((same_obs, single_action_space == action_space), True))
+                else:
+                    raise RuntimeError(f"Received unknown command `{command}`. Must be one of [`reset`, `step`, "
+                                       "`close`, `_call`, `_setattr`, `_check_spaces`].")
+            finally:
+                if permit_held:
+                    semaphore.release()
+    except (KeyboardInterrupt, Exception):
+        error_type, error_message, _ = sys.exc_info()
+        error_queue.put((index, error_type, error_message, traceback.format_exc()))
+        pipe.send((None, False))
+    finally:
+        env.close()
+
 
 def polling_worker_with(poll_s: float):
     """``polling_worker`` polling for ``poll_s`` [s], checked here (ValueError naming a bad value)

@@ -11,7 +11,8 @@ import pytest
 import yaml
 
 import berry_env  # noqa: F401
-from agents.evaluation import evaluate, make_policy
+from agents.evaluation import evaluate
+from agents.registry import make_policy
 from agents.residual import ResidualAgent, ResidualWrapper
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -61,7 +62,7 @@ def test_off_policy_training_smoke_with_the_tqc_config(tmp_path):
     steps on PickIsolated-v0)."""
     from sb3_contrib import TQC
 
-    from agents.evaluation import load_sb3_model
+    from agents.algorithms import load_sb3_model
     from agents.train import load_config, train
 
     shipped = yaml.safe_load((ROOT / "configs" / "train" / "tqc_dense_residual.yaml").read_text())
@@ -131,21 +132,133 @@ def test_residual_wrapper_and_agent_act_alike():
         env.step(np.array([np.nan, 0, 0]))
 
 
-def test_rl_zoo3_trains_from_the_shipped_hyperparameters(tmp_path):
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "berry_env/PickIsolated-v0",
-           "--gym-packages", "berry_env", "-conf", str(ROOT / "configs" / "zoo" / "ppo.yml"), "-n", "512",
-           "--log-folder", str(tmp_path), "--eval-freq", "-1", "-params", "n_steps:256", "batch_size:128",
-           "n_epochs:1"]
+TRAIN_CONFIGS = sorted((ROOT / "configs" / "train").glob("*.yaml"))
+
+
+def _zoo_cmd(train_config, *args):
+    """``python -m agents.zoo_train`` with the hyperparameters of ``configs/train/<train_config>``."""
+    return [sys.executable, "-m", "agents.zoo_train", "--train-config",
+            str(ROOT / "configs" / "train" / train_config), "--gym-packages", "berry_env", *args]
+
+
+class _StopAfterReading(Exception):
+    pass
+
+
+def _hyperparameters_rl_zoo3_reads(monkeypatch, tmp_path, argv):
+    """Run ``agents.zoo_train.main(argv)`` in this process until rl-zoo3 has read its hyperparameters
+    file; returns ``(algo, env id, hyperparameters)`` as rl-zoo3's ExperimentManager has them."""
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    from agents.zoo_train import main
+
+    seen = {}
+    real_read = ExperimentManager.read_hyperparameters
+
+    def read_and_stop(self):
+        hyperparams, _ = real_read(self)
+        seen.update(algo=self.algo, env_id=self.env_name.gym_id, hyperparams=hyperparams)
+        raise _StopAfterReading
+
+    with monkeypatch.context() as patch, pytest.raises(_StopAfterReading):
+        patch.setattr(ExperimentManager, "read_hyperparameters", read_and_stop)
+        patch.setattr(sys, "argv", list(sys.argv))  # rl-zoo3 parses sys.argv, which main sets
+        main([*argv, "--gym-packages", "berry_env", "--log-folder", str(tmp_path), "--eval-freq", "-1"])
+    return seen["algo"], seen["env_id"], seen["hyperparams"]
+
+
+@pytest.mark.parametrize("path", TRAIN_CONFIGS, ids=[p.stem for p in TRAIN_CONFIGS])
+def test_rl_zoo3_reads_the_hyperparameters_of_the_train_config(path, monkeypatch, tmp_path):
+    """``agents.zoo_train --train-config`` gives rl-zoo3 the hyperparameters ``berry train`` trains
+    with: the same algorithm, env, steps, envs, policy, policy kwargs, algorithm kwargs and residual
+    wrapper, and nothing else but the Monitor's ``is_success``."""
+    from agents.algorithms import algorithm_entry
+    from agents.train import load_config
+    from agents.zoo_train import MONITOR_KWARGS
+
+    cfg = load_config(path)
+    algo, env_id, hp = _hyperparameters_rl_zoo3_reads(monkeypatch, tmp_path, ["--train-config", str(path)])
+    assert algo == algorithm_entry(cfg["algo"]).zoo_name and env_id == cfg["env_id"]
+    expected = {"n_envs": cfg["n_envs"], "n_timesteps": cfg["total_timesteps"], "policy": cfg["policy"],
+                **cfg["hyperparams"], "monitor_kwargs": MONITOR_KWARGS}
+    if cfg["residual"]:
+        expected["env_wrapper"] = [{"agents.residual.ResidualWrapper": {"scale": cfg["residual_scale"]}}]
+    if cfg["env_kwargs"]:
+        expected["env_kwargs"] = cfg["env_kwargs"]
+    policy_kwargs = hp.pop("policy_kwargs", "dict()")
+    assert isinstance(policy_kwargs, str)  # rl-zoo3's convention: a string it evaluates
+    assert eval(policy_kwargs) == cfg["policy_kwargs"]
+    assert hp == expected
+    # another env trains the same hyperparameters there
+    _, env_id, other = _hyperparameters_rl_zoo3_reads(
+        monkeypatch, tmp_path, ["--train-config", str(path), "--env", "berry_env/PickCluster-v0"])
+    other.pop("policy_kwargs", None)
+    assert env_id == "berry_env/PickCluster-v0" and other == expected
+
+
+def test_rl_zoo3_builds_the_tqc_of_the_train_config(monkeypatch, tmp_path):
+    """The TQC that rl-zoo3 builds from ``configs/train/tqc_dense_residual.yaml`` has that config's
+    settings, and acts in the residual wrapper (3 corrections, not the env's 5 actions)."""
+    from rl_zoo3.exp_manager import ExperimentManager
+    from sb3_contrib import TQC
+
+    from agents.train import load_config
+    from agents.zoo_train import main
+
+    cfg = load_config(ROOT / "configs" / "train" / "tqc_dense_residual.yaml")
+    built = []
+    monkeypatch.setattr(ExperimentManager, "learn", lambda self, model: built.append(model))
+    monkeypatch.setattr(ExperimentManager, "save_trained_model", lambda self, model: None)
+    monkeypatch.setattr(sys, "argv", list(sys.argv))
+    main(["--train-config", str(ROOT / "configs" / "train" / "tqc_dense_residual.yaml"), "--gym-packages",
+          "berry_env", "--log-folder", str(tmp_path), "--eval-freq", "-1", "--device", "cpu", "--seed", "1"])
+    (model,) = built
+    try:
+        hp = cfg["hyperparams"]
+        assert isinstance(model, TQC) and model.n_envs == cfg["n_envs"] and model.action_space.shape == (3,)
+        for key in ("buffer_size", "learning_starts", "batch_size", "tau", "gamma", "gradient_steps",
+                    "top_quantiles_to_drop_per_net", "ent_coef"):
+            assert getattr(model, key) == hp[key], key
+        assert model.train_freq.frequency == hp["train_freq"] and model.lr_schedule(1.0) == hp["learning_rate"]
+        assert model.policy_kwargs["net_arch"] == cfg["policy_kwargs"]["net_arch"]
+        assert model.policy_kwargs["log_std_init"] == cfg["policy_kwargs"]["log_std_init"]
+        assert model.env.get_attr("scale") == [cfg["residual_scale"]] * cfg["n_envs"]
+    finally:
+        model.env.close()
+
+
+def test_zoo_train_refuses_a_second_source_of_hyperparameters(tmp_path):
+    from agents.zoo_train import zoo_argv
+
+    config = ROOT / "configs" / "train" / "tqc_dense_residual.yaml"
+    conf = tmp_path / "hp.yml"
+    argv = zoo_argv(["-n", "300"], config, conf)
+    assert argv == ["--algo", "tqc", "--env", "berry_env/PickDense-v0", "-n", "300", "-conf", str(conf)]
+    assert list(yaml.safe_load(conf.read_text())) == ["berry_env/PickDense-v0"]
+    with pytest.raises(ValueError, match="leave out -conf"):
+        zoo_argv(["-conf", "other.yml"], config, conf)
+    with pytest.raises(ValueError, match=r"--algo sac: .* trains 'tqc'"):
+        zoo_argv(["--algo=sac"], config, conf)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(dict(yaml.safe_load(config.read_text()), hyperparams={"n_envs": 4})))
+    with pytest.raises(ValueError, match=r"hyperparams \['n_envs'\]"):
+        zoo_argv([], bad, conf)
+
+
+def test_rl_zoo3_trains_from_the_ppo_train_config(tmp_path):
+    """``configs/train/ppo_dense.yaml`` (plain PPO) trains under rl-zoo3 (cut down, on PickIsolated-v0)."""
+    cmd = _zoo_cmd("ppo_dense.yaml", "--env", "berry_env/PickIsolated-v0", "-n", "512", "--log-folder",
+                   str(tmp_path), "--eval-freq", "-1", "-params", "n_steps:256", "batch_size:128", "n_epochs:1")
     subprocess.run(cmd, check=True, capture_output=True, cwd=tmp_path)
     assert list(tmp_path.glob("ppo/*/*.zip"))
 
 
 def test_rl_zoo3_trains_the_tqc_residual_config(tmp_path):
-    """configs/zoo/tqc_residual.yml (TQC, the env in ResidualWrapper) runs under rl-zoo3 (cut down)."""
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "tqc", "--env", "berry_env/PickIsolated-v0",
-           "--gym-packages", "berry_env", "-conf", str(ROOT / "configs" / "zoo" / "tqc_residual.yml"), "-n", "300",
-           "--log-folder", str(tmp_path), "--eval-freq", "-1", "-params", "learning_starts:100", "buffer_size:1000",
-           "batch_size:32", "policy_kwargs:dict(net_arch=[32, 32], log_std_init=-3)"]
+    """``configs/train/tqc_dense_residual.yaml`` (TQC, the env in ResidualWrapper) trains under rl-zoo3
+    (cut down, on PickIsolated-v0)."""
+    cmd = _zoo_cmd("tqc_dense_residual.yaml", "--env", "berry_env/PickIsolated-v0", "-n", "300",
+                   "--log-folder", str(tmp_path), "--eval-freq", "-1", "-params", "learning_starts:100",
+                   "buffer_size:1000", "batch_size:32", "policy_kwargs:dict(net_arch=[32, 32], log_std_init=-3)")
     subprocess.run(cmd, check=True, capture_output=True, cwd=tmp_path)
     from sb3_contrib import TQC
 
@@ -170,10 +283,9 @@ def test_zoo_train_runs_rl_zoo3_with_polling_workers(tmp_path):
         assert configure(["--vec-env", "dummy"]) is None
     finally:
         ExperimentManager.default_vec_env_cls = None
-    cmd = [sys.executable, "-m", "agents.zoo_train", "--algo", "ppo", "--env", "berry_env/PickIsolated-v0",
-           "--gym-packages", "berry_env", "-conf", str(ROOT / "configs" / "zoo" / "ppo.yml"), "-n", "512",
-           "--vec-env", "subproc", "--log-folder", str(tmp_path), "--eval-freq", "-1",
-           "-params", "n_envs:2", "n_steps:128", "batch_size:128", "n_epochs:1"]
+    cmd = _zoo_cmd("ppo_dense.yaml", "--env", "berry_env/PickIsolated-v0", "-n", "512", "--vec-env", "subproc",
+                   "--log-folder", str(tmp_path), "--eval-freq", "-1",
+                   "-params", "n_envs:2", "n_steps:128", "batch_size:128", "n_epochs:1")
     subprocess.run(cmd, check=True, capture_output=True, cwd=tmp_path)
     assert list(tmp_path.glob("ppo/*/*.zip"))
 

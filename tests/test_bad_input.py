@@ -21,6 +21,7 @@ import pytest
 
 import berry_env
 from berry_env import config
+from berry_env.envs import base as env_base
 from berry_env.envs import harvest_env, pick_env
 from berry_env.envs.harvest_env import HarvestEnv
 from berry_env.envs.pick_env import BerryPickEnv
@@ -29,7 +30,8 @@ from berry_env.gripper.geometry import GripperGeometry
 ACTION_SIZE = {env_id: 7 if env_id == berry_env.HARVEST_ENV_ID else 5 for env_id in berry_env.ENV_IDS}
 
 # the files where a bad value may be caught: the validators, never PyBullet, NumPy or the sim
-VALIDATORS = {"config.py", "pick_env.py", "harvest_env.py", "geometry.py", "pick.py"}
+VALIDATORS = ("berry_env/config.py", "berry_env/envs/base.py", "berry_env/gripper/geometry.py",
+              "berry_env/tasks/pick.py")
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +66,7 @@ def _same_step(ra, rb):
 
 
 def _raised_in_a_validator(excinfo):
-    return Path(str(excinfo.traceback[-1].path)).name in VALIDATORS
+    return Path(str(excinfo.traceback[-1].path)).as_posix().endswith(VALIDATORS)
 
 
 # ---------------------------------------------------------------------------------------- actions
@@ -378,7 +380,7 @@ MAKE_CASES = [
 def test_bad_make_kwarg_fails_at_make_naming_key_and_value(env_id, kwargs, match, monkeypatch):
     """Raised by a validator inside gym.make, before a PyBullet world is built."""
     built = []
-    monkeypatch.setattr(pick_env, "BerryWorld", lambda *a, **k: built.append(1) or pytest.fail("world built"))
+    monkeypatch.setattr(env_base, "BerryWorld", lambda *a, **k: built.append(1) or pytest.fail("world built"))
     with pytest.raises(ValueError, match=match) as excinfo:
         gym.make(env_id, **kwargs)
     assert _raised_in_a_validator(excinfo), excinfo.traceback[-1]

@@ -6,7 +6,7 @@ import pytest
 
 import berry_env  # noqa: F401
 from baselines import PID, ControllerConfig, PaperController, Phase
-from berry_env.envs.pick_env import DEFAULT_OBS_SIZE, DISPLACEMENT_SCALE, DIAMETER_SCALE
+from berry_env.observation import DEFAULT_OBS_SIZE, DIAMETER_SCALE, DISPLACEMENT_SCALE
 from berry_env.gripper import DEFAULT_GEOMETRY as G
 from berry_env.gripper import servo_angle_for_opening
 from berry_env.units import mm
@@ -144,7 +144,7 @@ def test_harvest_controller_runs_a_row_end_to_end():
         for seed in range(3):
             obs, info = env.reset(seed=seed)
             w = env.unwrapped.world
-            ctl = HarvestController(ir_spec=env.unwrapped.ir_spec, calibration=w.calibration,
+            ctl = HarvestController(ir_spec=env.unwrapped.ir_spec, calibration=env.unwrapped.ir_sensors.calibration,
                                     capacity=w.scene.container_capacity)
             while True:
                 action, _ = ctl.predict(obs)
@@ -177,7 +177,7 @@ def test_eval_with_two_workers_equals_one():
 
 
 def test_wilson_interval():
-    from agents.evaluation import wilson_interval
+    from agents.stats import wilson_interval
 
     lo, hi = wilson_interval(27, 30)
     assert lo == pytest.approx(0.7438, abs=1e-3) and hi == pytest.approx(0.9654, abs=1e-3)
@@ -190,7 +190,7 @@ def test_berry_eval_cli_writes_json(tmp_path):
     import sys
 
     out = tmp_path / "eval.json"
-    subprocess.run([sys.executable, "-m", "berry_env.cli", "eval", "--policy", "random", "--env",
+    subprocess.run([sys.executable, "-m", "berry_cli", "eval", "--policy", "random", "--env",
                     "berry_env/PickIsolated-v0", "--episodes", "3", "--seed", "5", "--json", str(out)],
                    check=True, capture_output=True)
     data = json.loads(out.read_text())
@@ -198,7 +198,7 @@ def test_berry_eval_cli_writes_json(tmp_path):
 
 
 def test_berry_paper_reduced_produces_every_key(tmp_path):
-    from baselines.paper_experiments import run
+    from berry_cli.paper import run
 
     res = run(tmp_path, episodes=2, seed=0, workers=1)
     for key in ("fig4", "fig5", "diameter_error_mm", "pid_settle_s", "stem_length_mm", "isolated_success_by_offset",

@@ -50,7 +50,7 @@ def test_target_offset_moves_the_start(make_env):
     env = make_env("berry_env/PickIsolated-v0")
     env.reset(seed=0, options={"target_offset_mm": [7, 7]})
     w = env.unwrapped.world
-    rel = w.mount_position()[:2] - w.detection.shoulder_centre[:2]
+    rel = w.mount_position()[:2] - env.unwrapped.detection.shoulder_centre[:2]
     assert np.linalg.norm(rel) == pytest.approx(mm(7), abs=1e-6)
 
 
@@ -100,7 +100,7 @@ def test_led_filter_switch_changes_readings_in_sunlight(make_env):
 def test_sparse_reward(make_env):
     """reward_type="sparse" pays 0 on every step but the one that ends the episode with a success,
     which pays 1 (the oracle picks this isolated berry)."""
-    from berry_env.oracle import OraclePolicy
+    from baselines.oracle import OraclePolicy
 
     env = make_env("berry_env/PickIsolated-v0", reward_type="sparse")
     policy = OraclePolicy(env)
@@ -150,24 +150,47 @@ class TestActions:
             env.unwrapped.step(np.zeros(5))
 
 
-def test_configs_read_the_same_without_pyyaml():
+def _yaml(tmp_path, text: str, name: str = "c.yaml"):
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return config.load_yaml(path)
+
+
+def test_yes_no_on_off_are_booleans_and_quoted_they_are_strings(tmp_path):
+    assert _yaml(tmp_path, "key: yes\nb: no\nc: on\nd: Off\ne: TRUE\n") == {
+        "key": True, "b": False, "c": True, "d": False, "e": True}
+    got = _yaml(tmp_path, "key: 'yes'\nb: \"no\"\n")
+    assert got == {"key": "yes", "b": "no"} and all(type(v) is str for v in got.values())
+
+
+def test_a_hash_inside_quotes_is_part_of_the_string(tmp_path):
+    got = _yaml(tmp_path, 'name: "a # b"   # a comment\nother: \'c # d\'\nbare: e # f\n')
+    assert got == {"name": "a # b", "other": "c # d", "bare": "e"}
+
+
+def test_an_exponent_without_a_dot_is_a_float(tmp_path):
+    got = _yaml(tmp_path, "lr: 1e-3\nbig: 5E+4\nneg: -2e6\ndotted: 1.0e-3\nlead: .5e1\nn: 1024\nname: e5\n")
+    assert got == {"lr": 0.001, "big": 50000.0, "neg": -2000000.0, "dotted": 0.001, "lead": 5.0, "n": 1024,
+                   "name": "e5"}
+    assert [type(got[k]) for k in ("lr", "big", "neg", "dotted", "lead", "n")] == [float] * 5 + [int]
     import yaml
 
-    for path in sorted((config.config_dir() / "scenes").glob("*.yaml")) + [config.config_dir() / "sensors.yaml"]:
-        text = path.read_text()
-        assert config._parse_flat_yaml(text, str(path)) == yaml.safe_load(text), path
+    # PyYAML's own safe loader (YAML 1.1, as rl-zoo3 reads its hyperparameters files) is left as it is
+    assert yaml.safe_load("lr: 1e-3") == {"lr": "1e-3"}
 
 
-def test_berry_env_imports_without_pyyaml():
-    import subprocess
-    import sys
+def test_a_scene_file_may_write_its_numbers_with_exponents(tmp_path):
+    text = (config.config_dir() / "scenes" / "pick_isolated.yaml").read_text()
+    path = tmp_path / "scene.yaml"
+    path.write_text(text.replace("drop_height_mm: 200", "drop_height_mm: 2e2"))
+    assert config.load_scene(str(path))["drop_height_mm"] == 200.0
 
-    code = (
-        "import sys; sys.modules['yaml'] = None\n"
-        "import gymnasium as gym, berry_env\n"
-        "env = gym.make('berry_env/PickDense-v0'); env.reset(seed=0); env.close()\n"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+
+def test_a_yaml_file_that_is_not_a_mapping_is_an_error_naming_the_file(tmp_path):
+    for name, text in [("list.yaml", "- 1\n- 2\n"), ("scalar.yaml", "just text\n"), ("broken.yaml", "a: [1, 2\n")]:
+        with pytest.raises(ValueError, match=name):
+            _yaml(tmp_path, text, name)
+    assert _yaml(tmp_path, "# only a comment\n") == {}
 
 
 @pytest.mark.parametrize("value", [0.0, -0.2, 1.5, float("nan")])

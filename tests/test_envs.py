@@ -128,7 +128,7 @@ def test_two_envs_in_one_process_do_not_interact(make_env):
     b = make_env("berry_env/PickCluster-v0")
     a.reset(seed=4)
     b.reset(seed=9)
-    together = [a.unwrapped._observation().copy()]
+    together = [a.unwrapped.observation().copy()]
     for act in actions:
         together.append(a.step(act)[0].copy())
         b.step(np.append(-act[:4], -1.0).astype(np.float32))

@@ -44,13 +44,14 @@ import numpy as np
 import pytest
 
 import berry_env
-from berry_env.envs.pick_env import DEFAULT_OBS_SIZE
+from berry_env.observation import DEFAULT_OBS_SIZE
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY
 from berry_env.gripper.kinematics import finger_angle
 from berry_env.sim.plant import HULL_MARGIN
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE
 from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
-from berry_env.sim.world import GRAVITY, SETTLE_TIME
+from berry_env.sim.world import GRAVITY
+from berry_env.tasks.sequences import SETTLE_TIME
 
 # ---------------------------------------------------------------------------- bounds
 MAX_PUSHED_SPEED = 1.0
@@ -199,6 +200,22 @@ class Result:
                 f"where: {self.where}")
 
 
+class _PeriodProbe:
+    """A world observer that runs ``probe.after_period`` after every control period."""
+
+    def __init__(self, probe) -> None:
+        self.probe = probe
+
+    def after_period(self, world) -> None:
+        self.probe.after_period()
+
+    def on_release(self, world, i, stem_left, torn) -> None:
+        pass
+
+    def on_blade_contact(self, world, i) -> None:
+        pass
+
+
 class Probe:
     """Checks ``env``'s world after every control period and its bookkeeping after every env
     step: an invariant broken raises AssertionError at once, naming scenario, seed, step and
@@ -216,23 +233,6 @@ class Probe:
         self._since: dict[int, float] = {}
         self._peak_z = np.zeros(0)
         self._last_cut = self._last_torn = self._last_damaged = np.zeros(0, dtype=bool)
-        world = self.world
-        if callable(getattr(world, "_check_stems", None)):  # BerryWorld.step's last check of a period
-            original = world._check_stems
-
-            def check_stems_then_probe():
-                original()
-                self.after_period()
-
-            world._check_stems = check_stems_then_probe
-        else:  # pragma: no cover - a world without the per-period hook: probe once per world.step
-            original_step = world.step
-
-            def step_then_probe(periods: int = 1):
-                original_step(periods)
-                self.after_period()
-
-            world.step = step_then_probe
 
     def context(self) -> str:
         return (f"[scenario {self.scenario}, seed {self.seed}, env step {self.step}, "
@@ -247,6 +247,7 @@ class Probe:
         self._last_torn = np.zeros(n, dtype=bool)
         self._last_damaged = np.zeros(n, dtype=bool)
         self._peak_z = np.full(n, -np.inf)  # [m] each hanging berry's highest centre of mass this episode
+        self.world.observe(_PeriodProbe(self))  # after the task's rules, every control period
 
     def _violation(self, i: int, message: str) -> None:
         """A bound exceeded by berry i."""
@@ -265,7 +266,8 @@ class Probe:
         self.result.periods += 1
         assert w.bodies_inside_world(), f"{self.context()} a body left the world box or is not finite"
         attached = np.array([b.attached for b in w.berries], dtype=bool)
-        bad = np.flatnonzero(attached == (w.state.cut | w.state.torn))
+        st = self.env.unwrapped.task.state
+        bad = np.flatnonzero(attached == (st.cut | st.torn))
         assert bad.size == 0, (f"{self.context()} berries {bad.tolist()}: BerryBody.attached and "
                                "state.cut | state.torn disagree")
         for i in np.flatnonzero(attached):  # the calyx's distance from the truss point against the peduncle
@@ -297,7 +299,7 @@ class Probe:
                     self._violation(j, f"{label} berry {j} moves at {speeds[j]:.3f} m/s > {bounds[j]:.3f} m/s "
                                     f"(calyx at {np.round(w.fruit_states()[0][j], 4).tolist()} m, its centre of "
                                     f"mass {(self._peak_z[j] - com_z[j]) * 1e3:.1f} mm below its highest)")
-        kinds = np.where(attached, "hanging", np.where(w.state.torn, "torn", "cut"))
+        kinds = np.where(attached, "hanging", np.where(st.torn, "torn", "cut"))
         deepest = {k: (0.0, None) for k in ("hanging", "cut", "torn")}
         for ct in c.getContactPoints(bodyA=w.gripper.uid):
             i = w.berry_index.get(ct[2])
@@ -314,7 +316,7 @@ class Probe:
 
     # ---- every env step
     def after_step(self, obs, reward, info=None, settled: bool = False) -> None:
-        st = self.world.state
+        st = self.env.unwrapped.task.state
         self.step += 1
         self.result.env_steps += 1
         space = self.env.observation_space
@@ -337,7 +339,7 @@ class Probe:
         self.check_partition(settled)
 
     def _describe(self, i: int) -> str:
-        w, st, b = self.world, self.world.state, self.world.berries[i]
+        w, st, b = self.world, self.env.unwrapped.task.state, self.world.berries[i]
         calyx, axis = w.fruit_pose(i)
         centre = calyx + axis * b.spec.shape.length / 2.0
         return (f"berry {i} at {np.round(centre, 4).tolist()} m (gripper origin "
@@ -358,7 +360,7 @@ class Probe:
         ground: ``state.on_ground`` (it touched the ground); gripper: ``state.on_gripper`` (off its
         plant and touching the gripper outside the container: carried in or on the open fingers);
         in flight: cut or torn and none of these."""
-        w, st, now = self.world, self.world.state, self.world.sim_time
+        w, st, now = self.world, self.env.unwrapped.task.state, self.world.sim_time
         groups = {"plant": [], "container": [], "punnet": [], "ground": [], "gripper": [], "in flight": []}
         for i, b in enumerate(w.berries):
             flags = {"plant": b.attached, "container": bool(st.in_container[i]), "punnet": bool(st.in_punnet[i]),
@@ -506,13 +508,14 @@ def run_cut_with_nothing_inside(env_id: str, seeds=SEEDS) -> Result:
             cut = np.full(env.action_space.shape, -1.0, dtype=np.float32)
             cut[:3] = 0.0
             cut[4] = 1.0
-            n_cuts = len(env.unwrapped.targets) if harvest else 1
+            n_cuts = len(env.unwrapped.task.targets) if harvest else 1
             for k in range(n_cuts):
                 obs, reward, term, _, info = env.step(cut)
                 probe.after_step(obs, reward, info, settled=True)
-                assert not w.state.cut.any(), f"{probe.context()} cut {np.flatnonzero(w.state.cut).tolist()}"
-                assert not w.state.damaged.any(), f"{probe.context()} damaged: " + str(
-                    [(i, w.state.damage_cause[i]) for i in np.flatnonzero(w.state.damaged)])
+                st = env.unwrapped.task.state
+                assert not st.cut.any(), f"{probe.context()} cut {np.flatnonzero(st.cut).tolist()}"
+                assert not st.damaged.any(), f"{probe.context()} damaged: " + str(
+                    [(i, st.damage_cause[i]) for i in np.flatnonzero(st.damaged)])
                 assert not info["target_cut"], probe.context()
                 assert term == (k == n_cuts - 1), f"{probe.context()} terminated={term} after cut {k + 1} of {n_cuts}"
                 if harvest and k == 0:
@@ -569,8 +572,8 @@ def run_harvest_overfull(capacity: int = 2, seeds=SEEDS) -> Result:
             obs, _ = env.reset(seed=seed)
             probe.begin_episode(seed)
             u, w = env.unwrapped, env.unwrapped.world
-            st = w.state
-            ctl = HarvestController(ir_spec=u.ir_spec, calibration=w.calibration, capacity=None)
+            st = u.task.state
+            ctl = HarvestController(ir_spec=u.ir_spec, calibration=u.ir_sensors.calibration, capacity=None)
             for _ in range(1500):
                 action, _ = ctl.predict(obs)
                 action = np.array(action, dtype=np.float32)
@@ -578,12 +581,12 @@ def run_harvest_overfull(capacity: int = 2, seeds=SEEDS) -> Result:
                 obs, reward, term, _, info = env.step(action)
                 probe.after_step(obs, reward, info, settled=bool(action[4] > 0.5))
                 assert not term, f"{probe.context()} ended with the container never emptied"
-                if u.current >= len(u.targets):
+                if u.task.current >= len(u.task.targets):
                     break
             else:
                 raise AssertionError(f"{probe.context()} the controller did not try every target in 1500 steps")
             # whatever still moves comes to rest; then the container is counted
-            w.gripper.command(np.zeros(3), 0.0)
+            w.command(np.zeros(3), 0.0)
             w.step(math.ceil(MAX_FLIGHT_TIME / w.sim.control_period))
             groups = probe.check_partition(settled=True)
             order = [i for i in st.container_order if st.in_container[i]]
@@ -597,7 +600,7 @@ def run_harvest_overfull(capacity: int = 2, seeds=SEEDS) -> Result:
                 f"{[st.damage_cause[i] for i in beyond]}")
             assert obs[DEFAULT_OBS_SIZE] == pytest.approx(min(len(order) / capacity, 2.0), abs=1e-6), (
                 f"{probe.context()} fill {obs[DEFAULT_OBS_SIZE]} with {len(order)} berries in the container")
-            record = {"seed": seed, "targets": len(u.targets), "cut": int(st.cut.sum()), "crushed": len(crushed),
+            record = {"seed": seed, "targets": len(u.task.targets), "cut": int(st.cut.sum()), "crushed": len(crushed),
                       **{k: len(v) for k, v in groups.items()}}
             # empty: every berry of the container ends in the punnet (or, bouncing out, on the ground)
             empty = np.full(7, -1.0, dtype=np.float32)
@@ -610,7 +613,7 @@ def run_harvest_overfull(capacity: int = 2, seeds=SEEDS) -> Result:
             assert not after["container"], f"{probe.context()} still in the container after emptying: {after}"
             assert set(order) <= set(after["punnet"]) | set(after["ground"]), (
                 f"{probe.context()} container {order} emptied: punnet {after['punnet']}, ground {after['ground']}")
-            assert info["in_punnet"] == int(st.in_punnet[np.array(u.targets)].sum()), probe.context()
+            assert info["in_punnet"] == int(st.in_punnet[np.array(u.task.targets)].sum()), probe.context()
             record.update(punnet_after_empty=len(after["punnet"]), ground_after_empty=len(after["ground"]))
             probe.result.extra.append(record)
     finally:
@@ -634,7 +637,7 @@ _results: dict[str, Result | BaseException] = {}
 
 
 def scenario_result(name: str) -> Result:
-    """The scenario's result, run once per session (its invariants checked while it runs; an
+    """The scenario's result, run once per test run (its invariants checked while it runs; an
     invariant broken is raised again on every call)."""
     if name not in _results:
         try:

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from agents.evaluation import load_sb3_model, make_policy
+from agents.algorithms import load_sb3_model
+from agents.registry import make_policy
 from agents.portable_policy import PortablePolicy, inference_policy, portable_tanh
 from agents.residual import N_PHASES, ResidualAgent
 

@@ -118,7 +118,7 @@ def test_killed_worker_gives_a_clear_error_and_the_run_resumes_from_its_last_che
     # resume with the very command the error gave, through the CLI
     berry = Path(sys.executable).with_name("berry")
     argv = shlex.split(exc.resume_command)
-    cmd = [str(berry), *argv[1:]] if berry.is_file() else [sys.executable, "-m", "berry_env.cli", *argv[1:]]
+    cmd = [str(berry), *argv[1:]] if berry.is_file() else [sys.executable, "-m", "berry_cli", *argv[1:]]
     env = dict(os.environ, CI="true")
     proc = subprocess.run(cmd, check=False, cwd=ROOT, env=env, capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]

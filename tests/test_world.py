@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import berry_env  # noqa: F401
-from berry_env.oracle import OraclePolicy
+from baselines.oracle import OraclePolicy
+from berry_env.perception.camera import sight_lines
 from berry_env.sim.world import PUNNET_CENTRE, PUNNET_SIZE
 from berry_env.units import mm
 
@@ -73,7 +74,7 @@ def test_the_oracle_closes_the_fingers_before_it_cuts(make_env):
 def test_the_oracle_rises_only_while_it_is_under_its_aim(make_env):
     """Off to one side by more than ``RISE_LATERAL``, the oracle holds its height and moves sideways
     (rising there pushed berries aside and tore their peduncles)."""
-    from berry_env.oracle import RISE_LATERAL
+    from baselines.oracle import RISE_LATERAL
 
     env = make_env("berry_env/PickIsolated-v0", target_offset_mm=[15, 15])
     env.reset(seed=0)
@@ -92,7 +93,7 @@ def test_the_oracle_rises_only_while_it_is_under_its_aim(make_env):
 
 
 def test_the_oracle_backs_down_from_a_target_riding_up_on_the_gripper(make_env):
-    from berry_env.oracle import LIFT_BACKOFF
+    from baselines.oracle import LIFT_BACKOFF
 
     env = make_env("berry_env/PickIsolated-v0")
     policy, _ = oracle_until(env, 0, lambda policy, action: policy._opened)
@@ -138,7 +139,7 @@ def _lift_open_to(world, plane_above_calyx, periods=200):
         calyx, _ = world.fruit_pose(0)
         want = calyx + np.array([0.0, 0.0, plane_above_calyx - g.cut_height])
         err = want - world.mount_position()
-        world.gripper.command(np.clip(err * 20.0, -0.1, 0.1), g.max_servo_angle)
+        world.command(np.clip(err * 20.0, -0.1, 0.1), g.max_servo_angle)
         world.step(1)
     return err
 
@@ -150,7 +151,7 @@ def test_blade_through_the_fruit_damages_it(make_env):
     err = _lift_open_to(world, -mm(8))
     assert np.linalg.norm(err) < mm(1)
     assert world.cut() == []  # the peduncle does not cross the blades: nothing is cut ...
-    assert world.state.damaged[0] and "blade" in world.state.damage_cause[0]  # ... but the fruit is
+    assert env.unwrapped.task.state.damaged[0] and "blade" in env.unwrapped.task.state.damage_cause[0]  # ... but the fruit is
 
 
 def test_the_blades_cut_every_peduncle_they_cross(make_env):
@@ -159,14 +160,14 @@ def test_the_blades_cut_every_peduncle_they_cross(make_env):
     world = env.unwrapped.world
     _lift_open_to(world, mm(12))
     assert world.cut() == [0]
-    assert not world.state.damaged[0]
-    assert world.state.stem_length_left[0] == pytest.approx(mm(12), abs=mm(1.5))
+    assert not env.unwrapped.task.state.damaged[0]
+    assert env.unwrapped.task.state.stem_length_left[0] == pytest.approx(mm(12), abs=mm(1.5))
 
 
 def test_pressing_harder_than_the_bruise_threshold_damages(make_env):
     env = make_env("berry_env/PickIsolated-v0", bruise_force_n=1e-4)
     info = run_oracle(env, 0)
-    assert 0 in info["damaged"] and "pressed" in env.unwrapped.world.state.damage_cause[0]
+    assert 0 in info["damaged"] and "pressed" in env.unwrapped.task.state.damage_cause[0]
     gentle = run_oracle(make_env("berry_env/PickIsolated-v0"), 0)
     assert gentle["damaged"] == ()
 
@@ -176,12 +177,12 @@ def test_a_fall_onto_the_ground_damages(make_env):
     env.reset(seed=0)
     world = env.unwrapped.world
     # move the gripper aside and drop the berry from the plant: ~0.8 m onto the ground
-    world.gripper.command(np.array([0.1, 0.0, 0.0]), 0.0)
+    world.command(np.array([0.1, 0.0, 0.0]), 0.0)
     world.step(40)
     world.release_berry(0, mm(10))
     world.step(40)
-    assert world.state.on_ground[0] and world.state.damaged[0]
-    assert "dropped" in world.state.damage_cause[0]
+    assert env.unwrapped.task.state.on_ground[0] and env.unwrapped.task.state.damaged[0]
+    assert "dropped" in env.unwrapped.task.state.damage_cause[0]
 
 
 def test_a_berry_lying_on_the_gripper_is_counted_there_until_it_falls(make_env):
@@ -191,15 +192,15 @@ def test_a_berry_lying_on_the_gripper_is_counted_there_until_it_falls(make_env):
     env = make_env("berry_env/PickIsolated-v0")
     env.reset(seed=0)
     world, c = env.unwrapped.world, env.unwrapped.world.client
-    world.gripper.command(np.array([0.1, 0.0, 0.0]), 0.0)
+    world.command(np.array([0.1, 0.0, 0.0]), 0.0)
     world.step(40)
-    world.gripper.command(np.zeros(3), 0.0)
+    world.command(np.zeros(3), 0.0)
     world.step(10)
     world.release_berry(0, math.nan, torn=True)
     uid = world.berries[0].uid
     # dropped 120 mm above the gripper origin, 3 mm off its axis, onto the closed fingers' tips
     world.move_fruit(0, world.mount_position() + [0.003, 0.0, 0.12])
-    st, where = world.state, []
+    st, where = env.unwrapped.task.state, []
     for _ in range(60):
         world.step(1)
         touching = bool(c.getContactPoints(bodyA=uid, bodyB=world.gripper.uid))
@@ -230,9 +231,9 @@ def test_trapdoor_empties_the_container(make_env):
     info = run_oracle(env, 3)
     world = env.unwrapped.world
     assert info["target_in_container"]
-    world.gripper.trapdoor_open = True
+    world.set_trapdoor(True)
     world.step(20)
-    assert not world.state.in_container[0]
+    assert not env.unwrapped.task.state.in_container[0]
 
 
 def test_detection_error_grows_with_occlusion():
@@ -244,8 +245,8 @@ def test_detection_error_grows_with_occlusion():
             for env, occ, err in ((iso, occ_iso, err_iso), (dense, occ_dense, err_dense)):
                 env.reset(seed=seed)
                 w = env.unwrapped.world
-                occ.append(w.detection.occlusion)
-                err.append(np.linalg.norm(w.detection.shoulder_centre - w.fruit_shoulder_centre(0)))
+                occ.append(env.unwrapped.detection.occlusion)
+                err.append(np.linalg.norm(env.unwrapped.detection.shoulder_centre - w.fruit_shoulder_centre(0)))
         assert max(occ_iso) == 0.0
         assert np.mean(occ_dense) > 0.1
         assert np.mean(err_dense) > np.mean(err_iso)
@@ -267,10 +268,10 @@ def test_culled_occlusion_rays_count_what_every_ray_against_every_body_counts(en
         c = world.client
         targets = [0] + [i for i, b in enumerate(world.berries) if b.spec.ripe and i != 0][:6]
         for i in targets:
-            cam, pts = world.sight_lines(i)
+            cam, pts = sight_lines(world.fruit_shoulder_centre(i), world.berries[i].spec.shape)
             first_hits = c.rayTestBatch([cam.tolist()] * len(pts), pts.tolist())
             plain = sum(1 for h in first_hits if h[0] not in (-1, world.berries[i].uid))
-            assert world._count_hidden(i, cam, pts, gripper_placed=True) == plain, (seed, i)
+            assert world.count_blocked_lines(i, cam, pts, gripper_placed=True) == plain, (seed, i)
             checked += 1
             hidden_seen += plain
     assert checked >= 12 and hidden_seen > 0  # the comparison saw hidden rays, not only clear views
@@ -281,7 +282,7 @@ def test_ir_sensors_see_a_swallowed_berry(make_env):
     env.reset(seed=4)
     world = env.unwrapped.world
     policy = OraclePolicy(env)
-    start_obs = env.unwrapped._observation()
+    start_obs = env.unwrapped.observation()
     assert np.all(np.abs(start_obs[:3]) < 0.02)  # nothing in the ring: only noise
     seen = False
     for _ in range(200):
@@ -292,8 +293,8 @@ def test_ir_sensors_see_a_swallowed_berry(make_env):
             seen = True
             break
     assert seen
-    hit_kinds = world.ir_sample(env.unwrapped.np_random)[2]
-    assert np.all(hit_kinds > 0)
+    reflectance = env.unwrapped.ir_sensors.sample(world, env.unwrapped.np_random)[2]
+    assert np.all(reflectance > 0)
 
 
 def test_container_capacity_comes_from_the_config(make_env):
@@ -306,7 +307,7 @@ def test_episode_starts_below_the_detected_target(env_id, make_env):
     env = make_env(env_id)
     obs, _ = env.reset(seed=0)
     w = env.unwrapped.world
-    rel = w.mount_position() - w.detection.shoulder_centre
+    rel = w.mount_position() - env.unwrapped.detection.shoulder_centre
     assert math.hypot(rel[0], rel[1]) < mm(1e-6) + np.linalg.norm(w.scene.target_offset)
     assert rel[2] < -mm(60)
     assert obs[4:7] == pytest.approx(rel / 0.35, abs=1e-6)
@@ -323,10 +324,10 @@ def test_a_berry_dragged_beyond_its_peduncle_tears_off_damaged(make_env):
         c.applyExternalForce(b.uid, -1, [0.0, 0.0, -5.0 - b.mass * 9.81], c.getBasePositionAndOrientation(b.uid)[0],
                              c.WORLD_FRAME)
         world.step(1)
-        if world.state.torn[0]:
+        if env.unwrapped.task.state.torn[0]:
             break
-    assert world.state.torn[0] and not b.attached and not world.state.cut[0]
-    assert world.state.damaged[0] and "peduncle torn" in world.state.damage_cause[0]
+    assert env.unwrapped.task.state.torn[0] and not b.attached and not env.unwrapped.task.state.cut[0]
+    assert env.unwrapped.task.state.damaged[0] and "peduncle torn" in env.unwrapped.task.state.damage_cause[0]
     calyx, _ = world.fruit_pose(0)
     assert np.linalg.norm(calyx - np.array(b.spec.anchor)) - b.spec.stem_length > limit
 
@@ -354,7 +355,7 @@ def test_the_peduncle_holds_under_its_force_limit_and_gives_above_it_without_tea
     assert abs(lowest) < mm(1)
     lowest, last = push_up(2.5, 1)  # over it: the berry is lifted towards its truss, as a bending stem lets it
     assert lowest < -mm(10) and abs(last) < mm(2)
-    assert world.berries[0].attached and not world.state.torn[0] and not world.state.damaged[0]
+    assert world.berries[0].attached and not env.unwrapped.task.state.torn[0] and not env.unwrapped.task.state.damaged[0]
 
 
 def test_a_berry_that_falls_off_the_punnet_rim_is_counted_on_the_ground(make_env):
@@ -373,7 +374,7 @@ def test_a_berry_that_falls_off_the_punnet_rim_is_counted_on_the_ground(make_env
     for _ in range(40):
         world.step(1)
         touched_punnet |= bool(c.getContactPoints(bodyA=uid, bodyB=world.punnet))
-    st = world.state
+    st = env.unwrapped.task.state
     assert touched_punnet
     assert world.fruit_states()[2][0][2] < 0.05, "the berry did not fall off the rim to the ground"
     assert st.on_ground[0] and not st.in_punnet[0] and st.damaged[0]

@@ -215,6 +215,12 @@ class AmbientLight:
         return self.level * self.spec.full_sun_ambient
 
 
+DEVICE_CALIBRATION_SEED = 20180521
+"""Seed of the one simulated calibration run of the device (Fig. 5b), ``IRCalibration.device``.
+The calibration is a fixed property of the gripper, made once, not an episode's randomness
+(that comes from the env's ``np_random``)."""
+
+
 @dataclass(frozen=True)
 class IRCalibration:
     """Filtered reading [counts] -> beam distance [m], from a calibration table (Fig. 5b).
@@ -248,6 +254,12 @@ class IRCalibration:
         """The noise-free calibration of the model itself, on a berry target."""
         d = pm.geomspace(spec.min_range, spec.max_range, points)
         return cls(tuple(d.tolist()), tuple(np.asarray(reflected_signal(d, 1.0, spec)).tolist()))
+
+    @classmethod
+    def device(cls, spec: IRSensorSpec = DEFAULT_IR_SPEC) -> IRCalibration:
+        """The gripper's own calibration: ``measure`` run once with the generator seeded by
+        ``DEVICE_CALIBRATION_SEED``, the same table in every env and controller."""
+        return cls.measure(np.random.default_rng(DEVICE_CALIBRATION_SEED), spec)
 
     @classmethod
     def measure(

@@ -105,6 +105,11 @@ class GripperBody:
         self.uid = self._build(visual)
         self.reset(position, workspace_low, workspace_high)
 
+    def set_workspace(self, low: np.ndarray, high: np.ndarray) -> None:
+        """[m] the box the mount is confined to from now on."""
+        self.workspace_low = np.asarray(low, dtype=float)
+        self.workspace_high = np.asarray(high, dtype=float)
+
     def reset(self, position: np.ndarray, workspace_low: np.ndarray, workspace_high: np.ndarray) -> None:
         """Start an episode: the gripper origin at ``position`` [m], at rest, fingers, trapdoor and
         blades closed, servo at 0, the mount confined to the box ``workspace_low``..``workspace_high`` [m].
@@ -112,8 +117,7 @@ class GripperBody:
         Every joint's state and every motor is set here, so nothing carries over from an episode before.
         """
         c = self.client
-        self.workspace_low = np.asarray(workspace_low, dtype=float)
-        self.workspace_high = np.asarray(workspace_high, dtype=float)
+        self.set_workspace(workspace_low, workspace_high)
         self.servo_angle = 0.0
         self.servo_target = 0.0
         self.trapdoor_open = False

@@ -9,7 +9,7 @@ between the rod's top, fixed in the fruit's frame, and the truss point.  The
 berry swings away when pushed and gravity brings it back; damping stands for
 the stem's internal friction.  The stem's bending is thus lumped at the truss,
 and the peduncle neither collides nor weighs anything (our simplifications:
-a multi-link stem with joint stiffness costs 5-30x the step time, see issue 3;
+a multi-link stem with joint stiffness cost 5-30x the step time;
 a colliding stem needs a body whose shape depends on the berry, see below).
 Cutting removes the constraint and the fruit falls.
 

@@ -61,7 +61,7 @@ class SimSpec:
     the 2 mm threshold, over seeds 0-15 of every Pick scenario of
     ``tests/test_physics_fuzz.py``, the deepest a gripper part went into a hanging berry was
     6.1 mm (21.2 mm at 0.2 with the 20 mm threshold), with no berry faster than the speed
-    bounds (stop 12's measurements)."""
+    bounds."""
 
     def __post_init__(self) -> None:
         _check_positive(self, ("timestep", "substeps", "solver_iterations", "contact_breaking_threshold", "contact_erp"))

@@ -1,4 +1,5 @@
-"""The simulated world: one Bullet client with the row, the berries, the leaves and the gripper.
+"""The simulated world: one Bullet client with the row, the berries, the leaves and the gripper
+(the sensors' models are in ``berry_env.perception``, the damage rules in ``berry_env.tasks``).
 
 ``BerryWorld`` owns its own ``BulletClient`` (never the module-level ``pybullet``
 calls, which go to client 0 and would couple envs).  It builds its bodies once
@@ -24,16 +25,12 @@ from __future__ import annotations
 import math
 import os
 import sys
-from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
 
 from berry_env import portable_math as pm
-from berry_env.berry.shape import BerryShape
+from berry_env.sim.bullet import BulletClient, connect, pybullet
 from berry_env.gripper.geometry import GripperGeometry
-from berry_env.perception.ir_sensor import REFLECTANCE, AmbientLight, IRCalibration, IRSensorSpec, read_counts
 from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, TRAPDOOR_LINK, GripperBody
 from berry_env.sim.plant import (
     REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, create_leaf_body, leaf_bounding_radius,
@@ -62,23 +59,6 @@ the sensor could see is found; what lies beyond reads as nothing."""
 IR_RAY_INSET = 0.0005
 """[m] the beam starts this far inside the finger's inner face, so it cannot hit its own finger."""
 
-CAMERA_OFFSET = np.array([0.0, -0.35, -0.10])
-"""[m] the detection camera relative to the target's shoulder: in the aisle, in
-front of and a little below the berries, looking at them (paper Fig. 8, 13a)."""
-
-OCCLUSION_RAYS = 48
-"""[-] rays from the camera to points on the target's visible side used to measure
-how much of it is hidden."""
-
-CALIBRATION_SEED = 20180521
-"""Seed of the one simulated calibration run of the device (Fig. 5b).  The
-calibration is a fixed property of the gripper, made once, not an episode's
-randomness (that comes from the env's ``np_random``)."""
-
-SETTLE_TIME = 0.6
-"""[s] the cut sequence waits this long after the blades open for the berry to drop
-into the container (a 150 mm fall takes 0.18 s; the rest lets it come to rest)."""
-
 PUNNET_CENTRE = (-0.30, 0.0, 0.50)
 """[m] where the punnet stands (the middle of its floor): at the start of the row, below the
 berries.  Ours."""
@@ -92,9 +72,6 @@ on).  Ours: with the 3 mm floor alone, ``tests/test_baseline.py::test_harvest_co
 found a berry of seed 2 that the berries emptied after it pressed through the floor to the ground
 (17 of 18 picked berries in the punnet); a berry falling the 9 cm from the container's floor to the
 punnet's arrives at 1.3 m/s, 11 mm per physics step, and 30 mm is about three of them."""
-FINGER_SETTLE_TIME = 0.1
-"""[s] pause with the fingers closed before the cutter runs."""
-
 
 _GRIPPER_PARK = np.array([-5.0, -5.0, 1.0])
 """[m] where the gripper waits between episodes: away from every other body (see ``_recycle``)."""
@@ -107,54 +84,6 @@ _GUTTER_CENTRE = [0.0, GUTTER_WIDTH / 2.0 + 0.01, GUTTER_UNDERSIDE + GUTTER_DEPT
 ``GUTTER_UNDERSIDE``, 1 cm behind the world origin's plane)."""
 _LEAF_BUILD_SIZE = 0.05
 """[m] size the pooled leaves are built at (and parked at, well apart); each episode scales them."""
-
-
-@dataclass
-class Detection:
-    """What the RGB-D camera reports about the target (SI, world frame)."""
-
-    shoulder_centre: np.ndarray
-    shoulder_diameter: float
-    occlusion: float
-    """[-] fraction of the target's visible side hidden behind other things."""
-
-
-@dataclass
-class EpisodeState:
-    """What has happened to each berry this episode."""
-
-    n: int
-    damaged: np.ndarray = field(init=False)
-    cut: np.ndarray = field(init=False)
-    torn: np.ndarray = field(init=False)
-    """off the plant without a cut: the peduncle tore (``MaterialSpec.stem_tear_stretch``)."""
-    in_container: np.ndarray = field(init=False)
-    on_ground: np.ndarray = field(init=False)
-    landed: np.ndarray = field(init=False)
-    in_punnet: np.ndarray = field(init=False)
-    on_gripper: np.ndarray = field(init=False)
-    """off the plant and touching the gripper outside its container (carried in or on the open
-    fingers, say), and in none of the container, the punnet or the ground: updated every period."""
-    container_order: list = field(init=False)
-    release_height: np.ndarray = field(init=False)
-    stem_length_left: np.ndarray = field(init=False)
-    max_press_force: np.ndarray = field(init=False)
-    damage_cause: list = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.damaged = np.zeros(self.n, dtype=bool)
-        self.cut = np.zeros(self.n, dtype=bool)
-        self.torn = np.zeros(self.n, dtype=bool)
-        self.in_container = np.zeros(self.n, dtype=bool)
-        self.on_ground = np.zeros(self.n, dtype=bool)
-        self.landed = np.zeros(self.n, dtype=bool)
-        self.in_punnet = np.zeros(self.n, dtype=bool)
-        self.on_gripper = np.zeros(self.n, dtype=bool)
-        self.container_order: list[int] = []
-        self.release_height = np.full(self.n, np.nan)
-        self.stem_length_left = np.full(self.n, np.nan)
-        self.max_press_force = np.zeros(self.n)
-        self.damage_cause = [""] * self.n
 
 
 def _create_punnet(c, visual: bool) -> int:
@@ -192,7 +121,13 @@ class _CachedBulletClient(BulletClient):
     """pybullet_utils' BulletClient, which builds a new ``functools.partial`` on every
     attribute lookup (and looks constants up through ``inspect``); this one keeps each bound
     function and constant after its first use (30 lookups an env step, 70 a reset).  Every
-    call still goes to this client's own physics server."""
+    call still goes to this client's own physics server, connected by ``berry_env.sim.bullet``
+    (which writes nothing to standard output)."""
+
+    def __init__(self, connection_mode: int) -> None:
+        self._shapes = {}
+        self._pid = os.getpid()
+        self._client = connect(connection_mode)
 
     def __getattr__(self, name):
         attribute = super().__getattr__(name)
@@ -214,7 +149,27 @@ def _rotate_many(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 class BerryWorld:
-    """The physics of one env: build, step, sense, cut."""
+    """The physics of one env: the Bullet bodies and their pools, stepping, the gripper's
+    mechanism (mount, fingers, blades, trapdoor), and what can be read from it.
+
+    The public API, which envs, tasks, sensors and controllers use (none of them writes this
+    object's attributes):
+
+    * set-up: ``reset(scene, punnet, capacity)`` places a scene's bodies, ``place_gripper``
+      puts the gripper at its start with its workspace box, ``set_workspace`` changes the box;
+    * commands: ``command(velocity, servo_target)``, ``set_trapdoor(open)``, ``step(periods)``,
+      ``cut()``, ``release_berry``, ``move_fruit`` (scripted scenarios), ``look_at`` (the GUI);
+    * observers: ``observe(obj)`` registers an object (the task's ``BerryRules``) whose
+      ``after_period(world)``, ``on_release(world, i, stem_left, torn)`` and
+      ``on_blade_contact(world, i)`` are called as those things happen; ``reset`` drops them;
+    * reading: ``fruit_states``, ``fruit_pose``, ``fruit_shoulder_centre``, ``stem_top``,
+      ``rest_calyx``, ``peduncle_stretch``, ``mount_position``, ``mount_velocity``,
+      ``servo_angle``, ``finger_q``, ``gripper_press_forces``, ``berry_touches``, ``in_punnet``,
+      ``ir_beams``, ``count_blocked_lines``, ``fruit_speeds``, ``bodies_inside_world``,
+      ``image_client``; and the attributes ``scene``, ``berries``, ``leaves``, ``sim_time``,
+      ``geometry``, ``sim``, ``servo_spec``, ``mount_spec``, ``materials`` and ``client`` (the
+      physics' ``BulletClient``, for measurements).
+    """
 
     def __init__(
         self,
@@ -223,9 +178,6 @@ class BerryWorld:
         servo: ServoSpec,
         mount: MountSpec,
         materials: MaterialSpec,
-        ir_spec: IRSensorSpec,
-        led_filter: bool,
-        calibration: str,
         gui: bool = False,
         visual: bool = False,
     ) -> None:
@@ -234,8 +186,6 @@ class BerryWorld:
         self.servo_spec = servo
         self.mount_spec = mount
         self.materials = materials
-        self.ir_spec = ir_spec
-        self.led_filter = led_filter
         # The physics client never has pictures.  A world with pictures (render_mode="rgb_array",
         # depth images) or with the GUI (render_mode="human") keeps the pooled physics world of a
         # world without, and shows it in a RenderMirror (render_mirror.py) in a client of its own:
@@ -258,14 +208,12 @@ class BerryWorld:
                 lambda c: GripperBody(c, geometry, servo, mount, materials, _GRIPPER_PARK, *_NO_WORKSPACE, True).uid,
                 materials,
             )
-        if calibration == "ideal":
-            self.calibration = IRCalibration.ideal(ir_spec)
-        else:
-            self.calibration = IRCalibration.measure(np.random.default_rng(CALIBRATION_SEED), ir_spec)
         self.gripper: GripperBody | None = None
         self._pools: tuple[int, int, bool] | None = None
         self._berry_pool: list[tuple[int, float]] = []
         self._leaf_pool: list[tuple[int, float]] = []
+        self._observers: list = []
+        self.scene: SceneSpec | None = None
         self.berries: list[BerryBody] = []
         self.leaves: list[tuple[int, int]] = []
         self.sim_time = 0.0
@@ -275,10 +223,9 @@ class BerryWorld:
         Set it False before a reset to keep every body awake all episode (for measurements)."""
 
     # ------------------------------------------------------------------ reset
-    def reset(self, scene: SceneSpec, rng: np.random.Generator, punnet: bool = False,
-              capacity: tuple[int, int] = (0, 0)) -> Detection:
-        """Set the world up for ``scene`` (with a punnet to empty the container into, if asked);
-        returns the camera's detection of the target (berry 0).
+    def reset(self, scene: SceneSpec, punnet: bool = False, capacity: tuple[int, int] = (0, 0)) -> None:
+        """Set the world up for ``scene`` (with a punnet to empty the container into, if asked),
+        the gripper parked until ``place_gripper`` and no observers.
 
         The world holds pools of at least ``capacity`` = (berries, leaves) bodies (the most its
         scene config can ask for, so the pools, and with them the episode, do not depend on the
@@ -293,6 +240,7 @@ class BerryWorld:
         if pools != self._pools:
             self._build(pools)
         self._recycle()  # also after a build: a fresh world and a reused one must start alike
+        self._observers = []
         self.scene = scene
         self.berries = []
         for k, spec in enumerate(scene.berries):
@@ -315,31 +263,41 @@ class BerryWorld:
             if punnet:
                 self.mirror.add_punnet(lambda mc: _create_punnet(mc, visual=True))
             self.mirror.place(self.berries, [(uid, spec) for (uid, _), spec in zip(self.leaves, scene.leaves)])
-        self.state = EpisodeState(len(self.berries))
         self.sim_time = 0.0
 
-        detection = self._detect(rng)
-        shape = BerryShape(float(np.clip(detection.shoulder_diameter, 0.010, 0.060)))
-        g = self.geometry
-        axis = np.append(detection.shoulder_centre[:2] + scene.target_offset, 0.0)
-        tip_z = detection.shoulder_centre[2] - (shape.length - shape.shoulder_depth)
-        start = axis + np.array([0.0, 0.0, tip_z - scene.start_below - g.closed_tip_height])
-        self.workspace_low = detection.shoulder_centre + np.array([-0.2, -0.2, -0.30])
-        self.workspace_high = detection.shoulder_centre + np.array([0.2, 0.2, 0.10])
-        self.gripper.reset(start, self.workspace_low, self.workspace_high)
+    def place_gripper(self, start: np.ndarray, workspace_low: np.ndarray, workspace_high: np.ndarray) -> None:
+        """Put the gripper origin at ``start`` [m], at rest with its fingers closed and no motion
+        commanded, and keep the mount inside the box [``workspace_low``, ``workspace_high``] [m]."""
+        self.gripper.reset(start, workspace_low, workspace_high)
         self.gripper.command(np.zeros(3), 0.0)
-        self.detection = detection
-        self.ambient = AmbientLight(
-            mean_level=scene.sunlight_mean, level_std=scene.sunlight_std,
-            time_constant=scene.sunlight_time_constant, spec=self.ir_spec,
-        )
-        self.ambient.reset(rng)
         self._joints = self.gripper.joint_positions()
-        if self.gui:  # the window looks at the target from the side, as the rgb_array render does
-            mc = self.mirror.client
-            mc.resetDebugVisualizerCamera(0.45, 35.0, -10.0, (detection.shoulder_centre - [0.0, 0.0, 0.03]).tolist())
+
+    def set_workspace(self, low: np.ndarray, high: np.ndarray) -> None:
+        """[m] the box the mount stops at from now on."""
+        self.gripper.set_workspace(low, high)
+
+    def look_at(self, point: np.ndarray) -> None:
+        """Point the GUI window's camera at ``point`` [m] from the side, as ``render`` does (no-op
+        without the GUI)."""
+        if self.gui:
+            self.mirror.client.resetDebugVisualizerCamera(0.45, 35.0, -10.0, (np.asarray(point) - [0.0, 0.0, 0.03]).tolist())
             self._show()
-        return detection
+
+    def observe(self, observer) -> None:
+        """Call ``observer.after_period(world)`` after every control period and
+        ``observer.on_release(world, i, stem_left, torn)`` / ``observer.on_blade_contact(world, i)``
+        when a berry comes off its plant / a closing blade crosses its fruit, until the next reset."""
+        self._observers.append(observer)
+
+    # ------------------------------------------------------------- commands
+    def command(self, velocity: np.ndarray, servo_target: float) -> None:
+        """Command the mount's velocity [m/s] (world frame; limited by ``MountSpec``) and the servo's
+        target angle [rad]; they hold until the next command."""
+        self.gripper.command(velocity, servo_target)
+
+    def set_trapdoor(self, open_: bool) -> None:
+        """Open (True) or close the container's trapdoor."""
+        self.gripper.trapdoor_open = bool(open_)
 
     def _build(self, pools: tuple[int, int, bool]) -> None:
         """Build the world from scratch: ground, gutter, (punnet), gripper and the body pools,
@@ -426,53 +384,10 @@ class BerryWorld:
         (lx, ly, depth) = PUNNET_SIZE
         return bool(abs(rel[0]) < lx / 2 and abs(rel[1]) < ly / 2 and -0.005 < rel[2] < depth + 0.02)
 
-    def detect(self, rng: np.random.Generator, index: int = 0) -> Detection:
-        """The camera's detection of berry ``index`` during an episode (see ``_detect``): the
-        gripper may be in the camera's way then."""
-        return self._detect(rng, index, gripper_placed=True)
-
-    def _detect(self, rng: np.random.Generator, index: int = 0, gripper_placed: bool = False) -> Detection:
-        """The RGB-D detection of the target: truth plus an error that grows with occlusion.
-
-        Occlusion is measured in the sim: rays from the camera to points spread
-        over the target's camera-facing side; the share that first hit anything
-        else is the hidden fraction.  Error std per axis = sigma + occlusion_sigma x hidden.
-        """
-        scene, target = self.scene, self.berries[index]
-        centre = self.fruit_shoulder_centre(index)
-        cam, pts = self.sight_lines(index)
-        hidden = self._count_hidden(index, cam, pts, gripper_placed)
-        occlusion = hidden / len(pts)
-        sigma = scene.detection_sigma + scene.detection_occlusion_sigma * occlusion
-        d_sigma = scene.diameter_sigma + scene.diameter_occlusion_sigma * occlusion
-        det_centre = centre + rng.normal(0.0, sigma, 3)
-        det_diameter = float(target.spec.shoulder_diameter + rng.normal(0.0, d_sigma))
-        return Detection(det_centre, det_diameter, occlusion)
-
-    def sight_lines(self, index: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """The camera's position [m] and the ``OCCLUSION_RAYS`` points [m] (inside berry ``index``,
-        halfway from its camera-facing surface to its axis) that its occlusion rays aim at."""
-        target = self.berries[index]
-        centre = self.fruit_shoulder_centre(index)
-        cam = centre + CAMERA_OFFSET
-        shape = target.spec.shape
-        # a grid over the projected silhouette, rows along the axis
-        u = np.linspace(-0.8, 0.8, 8)
-        v = np.linspace(-0.2, 0.9, OCCLUSION_RAYS // 8)
-        to_cam = (cam - centre) / pm.norm(cam - centre)
-        side = np.cross(to_cam, [0.0, 0.0, 1.0])
-        side /= pm.norm(side)
-        depth = shape.shoulder_depth + v * (shape.length - shape.shoulder_depth)
-        rad = shape.radius_at_depth(np.minimum(np.maximum(depth, 0.0), shape.length))[:, None, None]
-        drop = np.zeros((len(v), 1, 3))
-        drop[:, 0, 2] = -(depth - shape.shoulder_depth)
-        bulge = np.sqrt(np.maximum(0.0, 1 - u * u))[None, :, None]
-        pts = (centre + drop + side * u[None, :, None] * rad + to_cam * rad * bulge * 0.5).reshape(-1, 3)
-        return cam, pts
-
-    def _count_hidden(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool) -> int:
-        """How many of the sight lines from ``cam`` to ``pts`` (points inside berry ``index``,
-        halfway to its axis) are blocked by another body.
+    def count_blocked_lines(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool) -> int:
+        """How many of the sight lines from ``cam`` [m] to ``pts`` [m] (points inside berry ``index``,
+        halfway to its axis; ``berry_env.perception.camera.sight_lines``) are blocked by another
+        body (the gripper too, if ``gripper_placed``).
 
         No body overlaps the target, so a line is blocked exactly when it meets a body other than
         the target.  Only the lines that pass through some other fruit's or leaf's bounding sphere
@@ -568,15 +483,21 @@ class BerryWorld:
 
     @property
     def servo_angle(self) -> float:
+        """[rad] the servo's angle now (negative while the cutter runs)."""
         return self.gripper.servo_angle
+
+    @property
+    def mount_velocity(self) -> np.ndarray:
+        """[m/s] the mount's velocity now (world frame)."""
+        return self.gripper.velocity
 
     # ---------------------------------------------------------------- stepping
     def step(self, periods: int = 1) -> None:
         """Advance the physics by ``periods`` control periods (50 ms each, run by Bullet as
-        ``SimSpec.substeps`` internal steps), with damage and container bookkeeping.
+        ``SimSpec.substeps`` internal steps), calling the observers' ``after_period`` after each.
 
-        The servo, the mount and the damage checks are updated once per period, as the
-        device's 20 Hz controller would; Bullet keeps the motor targets within a period.
+        The servo, the mount and the observers are updated once per period, as the device's
+        20 Hz controller would; Bullet keeps the motor targets within a period.
         """
         c, gr, dt = self.client, self.gripper, self.sim.control_period
         for _ in range(periods):
@@ -588,9 +509,8 @@ class BerryWorld:
             self.sim_time += dt
             self._fruit_cache = None
             self._joints = gr.joint_positions()
-            self._check_press()
-            self._check_stems()
-            self._check_released()
+            for observer in self._observers:
+                observer.after_period(self)
             if self.gui:  # the window follows every 50 ms period (the cut sequence too)
                 self._show()
 
@@ -606,119 +526,66 @@ class BerryWorld:
         for uid in [b.uid for b in self.berries] + [uid for uid, _ in self.leaves]:
             c.changeDynamics(uid, -1, activationState=c.ACTIVATION_STATE_ENABLE_SLEEPING)
 
-    def _check_press(self) -> None:
-        """Bruising: total normal force of gripper parts on each berry's fruit."""
+    def gripper_press_forces(self) -> np.ndarray | None:
+        """[N] per berry, the total normal force of gripper parts on its fruit (not its peduncle)
+        now; None when nothing touches the gripper."""
         contacts = self.client.getContactPoints(bodyA=self.gripper.uid)
         if not contacts:
-            return
+            return None
         force = np.zeros(len(self.berries))
         for ct in contacts:
             i = self.berry_index.get(ct[2])
             if i is not None and ct[4] == -1:  # the fruit, not its peduncle
                 force[i] += ct[9]
-        self.state.max_press_force = np.maximum(self.state.max_press_force, force)
-        bruised = (force > self.scene.bruise_force) & ~self.state.damaged
-        for i in np.flatnonzero(bruised):
-            self.state.damaged[i] = True
-            self.state.damage_cause[i] = f"pressed with {force[i]:.2f} N"
+        return force
 
-    def _check_stems(self) -> None:
-        """Tearing: a hanging berry whose calyx is pulled more than ``MaterialSpec.stem_tear_stretch``
-        farther from its truss point than its peduncle is long falls off its plant, damaged."""
+    def peduncle_stretch(self) -> np.ndarray:
+        """[m] per berry, how much farther its calyx is from its truss point than its peduncle is long."""
         calyx = self.fruit_states()[0]
-        stretch = pm.norm(calyx - self._anchors) - self._stem_lengths
-        over = stretch > self.materials.stem_tear_stretch
-        if not over.any():
-            return
-        for i in np.flatnonzero(over):
-            if self.berries[i].attached:
-                self.release_berry(i, math.nan, torn=True)
-                st = self.state
-                if not st.damaged[i]:
-                    st.damaged[i] = True
-                    st.damage_cause[i] = f"peduncle torn (pulled {stretch[i] * 1e3:.0f} mm from the truss)"
+        return pm.norm(calyx - self._anchors) - self._stem_lengths
 
-    def _check_released(self) -> None:
-        """Falls: a released berry landing on the ground or in the punnet from too high is
-        bruised; one inside the container is counted, and beyond the container's capacity
-        the latest ones are crushed (ours: the container holds 7-12 berries, paper Sec. II).
-        A released berry in none of these places that touches the gripper is marked
-        ``on_gripper``."""
-        st = self.state
-        off = st.cut | st.torn
-        if not off.any():
-            return
-        pos = self.mount_position()
-        g = self.geometry
-        calyx_all, axis_all, _ = self.fruit_states()
-        hard = [self.ground] + ([self.punnet] if self.punnet is not None else [])
-        for i in np.flatnonzero(off):
-            centre = calyx_all[i] + axis_all[i] * self.berries[i].spec.shape.length / 2.0
-            rel = centre - pos
-            was_in = st.in_container[i]
-            st.in_container[i] = bool(
-                math.hypot(rel[0], rel[1]) < g.container_radius and -g.container_height - 0.01 < rel[2] < 0.0
-            )
-            if was_in and not st.in_container[i]:
-                st.release_height[i] = centre[2]  # a new fall starts (the trapdoor opened)
-            st.in_punnet[i] = self.in_punnet(centre)
-            if st.landed[i] and not (st.on_ground[i] or st.in_punnet[i] or st.in_container[i]):
-                # it landed on the punnet's rim, or bounced out of the punnet: it may fall on,
-                # and is counted (and judged by its whole drop) where it lands next
-                if self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=self.ground):
-                    st.landed[i] = False
-            if not st.landed[i] and not st.in_container[i]:
-                for surface in hard:
-                    if self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=surface):
-                        st.landed[i] = True
-                        st.on_ground[i] = surface == self.ground
-                        drop = st.release_height[i] - centre[2]
-                        if drop > self.scene.drop_height and not st.damaged[i]:
-                            st.damaged[i] = True
-                            where = "the ground" if surface == self.ground else "the punnet"
-                            st.damage_cause[i] = f"dropped {drop:.2f} m onto {where}"
-                        break
-            st.on_gripper[i] = bool(
-                not (st.in_container[i] or st.in_punnet[i] or st.on_ground[i])
-                and self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=self.gripper.uid)
-            )
-        order = [i for i in st.container_order if st.in_container[i]]
-        for i in order[self.scene.container_capacity:]:
-            if not st.damaged[i]:
-                st.damaged[i] = True
-                st.damage_cause[i] = "crushed in an overfull container"
+    @property
+    def has_punnet(self) -> bool:
+        """Whether this world has a punnet (a Harvest scene)."""
+        return self.punnet is not None
+
+    def berry_touches(self, i: int, what: str) -> bool:
+        """Whether berry i is in contact now with ``what``: "ground", "punnet" or "gripper"."""
+        other = {"ground": self.ground, "punnet": self.punnet, "gripper": self.gripper.uid}[what]
+        if other is None:
+            return False
+        return bool(self.client.getContactPoints(bodyA=self.berries[i].uid, bodyB=other))
 
     # ------------------------------------------------------------------ sensing
-    def ir_sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One 50 ms IR sample: (filtered counts, true beam distances [m], what was hit [kind codes])."""
+    def ir_beams(self) -> tuple[np.ndarray, list[str]]:
+        """The three IR beams cast now: (distance [m] from each sensor face to what it hits, inf
+        where nothing lies within ``IR_RAY_LENGTH``; what each hits: "finger", "berry", "leaf",
+        "other" (gutter, ground) or "none")."""
         start, end, _ = self.gripper.ir_rays(self._joints[:3], self._joints[FINGER_LINKS[0]:], IR_RAY_LENGTH,
                                              IR_RAY_INSET)
         hits = self.client.rayTestBatch(start, end)
         dist = [math.inf] * 3
-        refl = [0.0] * 3
+        kinds = ["none"] * 3
         for k, h in enumerate(hits):
             uid = h[0]
             if uid < 0:
                 continue
             dist[k] = h[2] * IR_RAY_LENGTH + IR_RAY_INSET  # from the sensor face, where Eq. 5-7 put it
             if uid == self.gripper.uid:
-                refl[k] = REFLECTANCE["finger"]
+                kinds[k] = "finger"
             elif uid in self.berry_index:
-                refl[k] = REFLECTANCE["berry"]
+                kinds[k] = "berry"
             elif uid in self.leaf_uids:
-                refl[k] = REFLECTANCE["leaf"]
+                kinds[k] = "leaf"
             else:
-                refl[k] = REFLECTANCE["leaf"] * 0.5  # gutter and ground: far outside the range anyway
-        on = self.ambient.advance(self.ir_spec.sample_period - self.ir_spec.led_period, rng)
-        off = self.ambient.advance(self.ir_spec.led_period, rng)
-        dist_arr = np.array(dist)
-        counts = read_counts(dist_arr, np.array(refl), on, off, rng, self.led_filter, self.ir_spec)
-        return counts, dist_arr, np.array(refl)
+                kinds[k] = "other"
+        return np.array(dist), kinds
 
     # ------------------------------------------------------------------ cutting
     def cut(self) -> list[int]:
-        """Close the blades now: every peduncle crossing the cutting position within the
-        blades' reach is cut there; a blade crossing a fruit damages it.  Returns the cut berries."""
+        """Close the blades now: every peduncle crossing the cutting position within the blades'
+        reach is cut there (``release_berry``); a fruit a blade crosses is reported to the observers
+        (``on_blade_contact``).  Returns the cut berries."""
         g = self.geometry
         pos = self.mount_position()
         plane_z = pos[2] + g.cut_height
@@ -735,9 +602,9 @@ class BerryWorld:
                 if 0.0 < s < shape.length:
                     p = calyx + axis * s
                     r = float(shape.radius_at_depth(s))
-                    if math.hypot(p[0] - pos[0], p[1] - pos[1]) - r < g.cutter_blade_radius and not self.state.damaged[i]:
-                        self.state.damaged[i] = True
-                        self.state.damage_cause[i] = "cut by the blade"
+                    if math.hypot(p[0] - pos[0], p[1] - pos[1]) - r < g.cutter_blade_radius:
+                        for observer in self._observers:
+                            observer.on_blade_contact(self, i)
             # the peduncle: its link is straight from the calyx to the truss
             if not (calyx[2] < plane_z < top[2]):
                 continue
@@ -750,23 +617,16 @@ class BerryWorld:
         return cut
 
     def release_berry(self, i: int, stem_left: float, torn: bool = False) -> None:
-        """Free berry i from its plant as a cut at ``stem_left`` [m] above its calyx would
-        (or, ``torn``, as its peduncle tearing would: not counted as cut)."""
+        """Free berry i from its plant as a cut at ``stem_left`` [m] above its calyx would (or,
+        ``torn``, as its peduncle tearing would), and report it to the observers (``on_release``)."""
         c, b = self.client, self.berries[i]
         if not b.attached:
             raise ValueError(f"berry {i} is already off its plant")
         c.removeConstraint(b.constraint)
         c.changeDynamics(b.uid, -1, activationState=c.ACTIVATION_STATE_WAKE_UP)  # a resting berry may sleep
         b.attached = False
-        st = self.state
-        if torn:
-            st.torn[i] = True
-        else:
-            st.cut[i] = True
-        st.container_order.append(i)
-        st.stem_length_left[i] = stem_left
-        calyx, axis = self.fruit_pose(i)
-        st.release_height[i] = (calyx + axis * b.spec.shape.length / 2.0)[2]
+        for observer in self._observers:
+            observer.on_release(self, i, stem_left, torn)
         self._fruit_cache = None
 
     def move_fruit(self, i: int, position, orientation=(0.0, 0.0, 0.0, 1.0),
@@ -819,4 +679,4 @@ class BerryWorld:
             self.closed = True
 
 
-__all__ = ["BerryWorld", "Detection", "EpisodeState", "BODY_LINK", "MOUNT_JOINTS"]
+__all__ = ["BerryWorld", "PUNNET_CENTRE", "PUNNET_SIZE", "BODY_LINK", "MOUNT_JOINTS"]

@@ -1,4 +1,5 @@
-"""The picking task: success, the per-step reward and its terms.
+"""The picking task (``berry_env/Pick*-v0``): pick the target berry (berry 0 of the scene);
+its success, the per-step reward and its terms.
 
 Success (``info["is_success"]``): the target, and only the target, was cut, lies
 in the container, and no berry was damaged (the target by pressing, a blade or
@@ -29,6 +30,10 @@ import numpy as np
 
 from berry_env import portable_math as pm
 from berry_env.config import require_finite_numbers
+from berry_env.tasks import PICK_TIME_LIMIT_S
+from berry_env.tasks.base import CUT_THRESHOLD, BerryTask
+from berry_env.tasks.rules import EpisodeState
+from berry_env.tasks.sequences import run_cut_sequence
 
 
 REWARD_TERMS = ("alignment", "swallow", "neighbours", "damage", "time", "outcome")
@@ -74,9 +79,9 @@ def inside_ring(world, i: int) -> bool:
     return bool(inside_ring_all(world)[i])
 
 
-def outcome(world) -> dict:
-    """The episode's outcome so far, from the world's bookkeeping."""
-    st = world.state
+def outcome(st: EpisodeState) -> dict:
+    """The episode's outcome so far (the ``is_success``, ``target_cut``, ``target_in_container``,
+    ``damaged``, ``wrong_berries`` and ``stem_length_mm`` of ``info``), from its ``EpisodeState``."""
     wrong = np.flatnonzero((st.cut | st.torn | st.in_container)[1:]) + 1  # berries other than the target
     target_cut = bool(st.cut[0])
     success = bool(target_cut and st.in_container[0] and not st.damaged.any() and wrong.size == 0)
@@ -111,3 +116,45 @@ def step_reward(world, weights: RewardWeights, sparse: bool, newly_damaged: int,
     if terminal:
         terms["outcome"] = weights.success_weight if result["is_success"] else -weights.failure_weight
     return float(sum(terms.values())), terms
+
+
+class PickTask(BerryTask):
+    """Pick berry 0: move and open the gripper (action[:4]) until a cut command (action[4] >
+    ``CUT_THRESHOLD``) runs the cut sequence, which ends the episode."""
+
+    action_size = 5
+    time_limit_s = PICK_TIME_LIMIT_S
+
+    def reset(self, world, sensors, rng: np.random.Generator) -> None:
+        super().reset(world, sensors, rng)
+        self._last_damaged = 0
+
+    def act(self, world, action: np.ndarray) -> None:
+        if action[4] > CUT_THRESHOLD:
+            run_cut_sequence(world)
+            self.cut_done = True
+        else:
+            self.move(world, action, world.mount_spec.search_speed)
+
+    def reset_info(self, world) -> dict:
+        return self._info(world, dict.fromkeys(REWARD_TERMS, 0.0), outcome(self.state))
+
+    def evaluate(self, world) -> tuple[float, bool, dict]:
+        result = outcome(self.state)
+        damaged_now = len(result["damaged"])
+        newly = damaged_now - self._last_damaged
+        self._last_damaged = damaged_now
+        terminated = self.cut_done
+        reward, terms = step_reward(world, self.weights, self.sparse, newly, terminated, result)
+        return reward, terminated, self._info(world, terms, result)
+
+    def _info(self, world, terms: dict, result: dict) -> dict:
+        info = dict(result)
+        info["sim_time_s"] = float(world.sim_time)
+        info["detection_occlusion"] = float(self.detection.occlusion)
+        for k, v in terms.items():
+            info[f"reward_{k}"] = float(v)
+        return info
+
+
+__all__ = ["REWARD_TERMS", "PickTask", "RewardWeights", "inside_ring", "inside_ring_all", "outcome", "step_reward"]

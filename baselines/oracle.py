@@ -30,27 +30,27 @@ _GAIN = 5.0
 """[1/s] position error -> mount velocity (full speed, 0.1 m/s, from 20 mm off).  Ours: with 20 /s
 (full speed until 5 mm off, the oracle before) the fingers rose into the cluster at full speed,
 tore peduncles and set berries swinging; 5 /s gave 73 damage-free picks of 100 against 68 (PickDense,
-seeds 4,000,000+, stop 13, with the margin and aim of ``DEFAULT_MARGIN``'s runs)."""
+seeds 4,000,000+, with the margin and aim of ``DEFAULT_MARGIN``'s runs)."""
 _TOLERANCE = mm(1.5)  # [m] the paper's alignment threshold, used here in 3-D
 _SETTLED_SPEED = 0.01  # [m/s] the mount counts as at rest below this speed (ours)
 _CLOSED = 0.01  # [rad] the servo counts as closed below this angle (ours: 0.6 deg, a servo step)
 DEFAULT_MARGIN = mm(2.0)
 """[m] opening beyond the true shoulder radius.  Ours: over 100 PickDense episodes (seeds
-4,000,000+, stop 13, the oracle then without its closed rise, at a gain of 20 /s and aiming where the
+4,000,000+, the oracle then without its closed rise, at a gain of 20 /s and aiming where the
 peduncle crosses the plane 10 mm above the calyx) margins of 0, 2, 4 and 8 mm gave 56, 68, 65 and 52
 damage-free picks: a wider mouth swallows neighbours, one with no margin pushes the target away."""
 TIP_GAP = mm(5.0)
 """[m] how far below the target's tip the closed finger tips stop while the fingers open.  Ours:
 opening there instead of at the start, 40-60 mm below, the fingers part the cluster right under the
 target instead of sweeping its neighbours up: 85 damage-free picks of 100 against 74 without the
-closed rise (PickDense, seeds 4,000,000+, stop 13's final oracle; gaps of 2, 10 and 20 mm gave 73, 74
-and 77); checked on other seeds in the README."""
+closed rise (PickDense, seeds 4,000,000+, the oracle before ``RISE_LATERAL`` and ``LIFT_BACKOFF``; gaps of 2,
+10 and 20 mm gave 73, 74 and 77)."""
 _AT_HOLD = mm(3.0)  # [m] the closed tips count as at their stop within this distance (ours)
 RISE_LATERAL = mm(5.0)
 """[m] the mount rises only while its sideways error to the aim is below this; beyond it, it holds its
 height and moves sideways.  Ours: rising at full speed with the berry off to one side pushed it
 further aside, the gripper followed it, and the berry was dragged until its peduncle tore (seed
-4,000,016).  Over 200 PickDense episodes (seeds 4,000,000+, stop 14) the oracle picked 165 without
+4,000,016).  Over 200 PickDense episodes (seeds 4,000,000+) the oracle picked 165 without
 damage with neither this gate nor ``LIFT_BACKOFF``, 178 with a 5 mm gate alone, and, with a 40 mm
 back-off, 170 without a gate and 183, 185 and 176 with gates of 4, 5 and 6 mm."""
 LIFT_BACKOFF = mm(20.0)
@@ -58,7 +58,7 @@ LIFT_BACKOFF = mm(20.0)
 gripper (wedged on a finger or a neighbour) instead of entering it: the mount goes down at half
 speed, with no sideways motion, until the target is back within half of this, and rises again.
 Ours: without it, such targets were carried up to 140 mm and the gripper wedged until the time
-limit.  Over 200 PickDense episodes (seeds 4,000,000+, stop 14, with ``RISE_LATERAL``) no back-off
+limit.  Over 200 PickDense episodes (seeds 4,000,000+, with ``RISE_LATERAL``) no back-off
 and back-offs at 20, 30, 40 and 60 mm gave 178, 185, 182, 185 and 178 damage-free picks."""
 _BACKOFF_SPEED = 0.5  # [-] the descent while backing off, as a fraction of the search speed (ours)
 
@@ -119,7 +119,7 @@ class OraclePolicy:
                 action[:3] = (0.0, 0.0, -_BACKOFF_SPEED)
                 action[3], action[4] = servo, -1.0
                 return action, state
-        aligned = pm.norm(err) < _TOLERANCE and pm.norm(w.gripper.velocity) < _SETTLED_SPEED
+        aligned = pm.norm(err) < _TOLERANCE and pm.norm(w.mount_velocity) < _SETTLED_SPEED
         self._closing = self._closing or aligned
         action[3] = -1.0 if self._closing else servo
         action[4] = 1.0 if (self._closing and aligned and w.servo_angle < _CLOSED) else -1.0

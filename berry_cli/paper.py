@@ -21,6 +21,7 @@ import numpy as np
 
 import berry_env  # noqa: F401
 from baselines.paper_controller import ControllerConfig, PaperController, Phase
+from berry_env.observation import STATE
 from berry_env.gripper import DEFAULT_GEOMETRY as G
 from berry_env.gripper import cutter_angle, opening_radius, servo_angle_for_opening
 from berry_env.perception import DEFAULT_IR_SPEC, AmbientLight, IRCalibration, read_counts
@@ -100,12 +101,12 @@ def fig7_diameter(episodes: int, seed: int) -> dict:
                 for _ in range(3):
                     pos = w.mount_position()
                     goal = np.array([calyx[0], calyx[1], shoulder_z + target_dz])
-                    w.gripper.command(np.clip((goal - pos) * 10.0, -0.05, 0.05), phi)
+                    w.command(np.clip((goal - pos) * 10.0, -0.05, 0.05), phi)
                     w.step(1)
-                counts, _, _ = w.ir_sample(env.unwrapped.np_random)
-                obs = np.zeros(13)
-                obs[0:3] = counts / DEFAULT_IR_SPEC.adc_full_scale
-                obs[3] = w.servo_angle / G.max_servo_angle
+                counts, _, _ = env.unwrapped.ir_sensors.sample(w, env.unwrapped.np_random)
+                obs = np.zeros(STATE.size)
+                obs[STATE["ir_counts"]] = counts / DEFAULT_IR_SPEC.adc_full_scale
+                obs[STATE["servo_angle"]] = w.servo_angle / G.max_servo_angle
                 est, _, _ = ctl.sense(obs)
                 if est.valid:
                     best = max(best, est.diameter)
@@ -130,7 +131,7 @@ def fig9_pid(seed: int) -> dict:
         w = env.unwrapped.world
         # the set-up: the berry hangs 6.34 mm off where the gripper is sent (a detection off by that much)
         env.unwrapped.detection.shoulder_centre[0] += mm(6.34)
-        obs = env.unwrapped._observation()
+        obs = env.unwrapped.observation()
         trace_t, trace_e, true_e = [], [], []
         t_align = None
         for _ in range(400):

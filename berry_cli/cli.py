@@ -6,7 +6,7 @@ kinematics (Eq. 1-4), the IR chain with and without the sunlight filter
 stem-length correction (Eq. 11-13); then a few episodes of every Pick env.
 ``berry episodes`` runs only the episodes, ``berry record`` saves one as a GIF
 or MP4.  Subcommands that need torch or stable-baselines3 import them only
-when they run.
+when they run.  Policies are named as ``agents.registry`` names them.
 """
 
 from __future__ import annotations
@@ -98,12 +98,10 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _make_policy(name: str, env):
-    """A policy for ``berry episodes``/``record``: the evaluator's (the random one is seeded once,
-    through the env's action space, by the caller)."""
-    from agents.evaluation import BUILTIN_POLICIES, make_policy
+    """A policy for ``berry episodes``/``record``, from ``agents.registry`` (the random one is
+    seeded once, through the env's action space, by the caller)."""
+    from agents.registry import make_policy
 
-    if name not in BUILTIN_POLICIES and not name.endswith(".zip"):
-        raise ValueError(f"unknown policy {name!r}; choose one of {list(BUILTIN_POLICIES)} or an SB3 zip")
     return make_policy(name, env)
 
 
@@ -217,9 +215,9 @@ def _train(args: argparse.Namespace) -> int:
 
 def _paper(args: argparse.Namespace) -> int:
     """Reproduce the paper's experiments and write the report."""
-    from baselines.paper_experiments import run
-
     from pathlib import Path
+
+    from berry_cli.paper import run
 
     run(args.out, args.episodes, args.seed, args.workers)
     print((Path(args.out) / "report.md").read_text())

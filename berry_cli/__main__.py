@@ -1,0 +1,7 @@
+"""``python -m berry_cli``: the ``berry`` command."""
+
+import sys
+
+from berry_cli.cli import main
+
+sys.exit(main())

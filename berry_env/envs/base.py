@@ -1,0 +1,391 @@
+"""What every berry_env env shares: configuration, reset, step, render and input checks.
+
+``BerryEnv`` joins three parts, each with one job: a ``BerryWorld`` (the Bullet bodies and the
+gripper's mechanism, ``berry_env.sim.world``), the IR sensors (``berry_env.perception.ir_array``)
+and a task (``berry_env.tasks``: what the episode asks, its rules, reward and success).  A
+subclass names its task class, its default scene and its observation modes; reset and step are
+the same for all:
+
+* ``reset``: check the options, seed ``np_random``, draw the scene, ``world.reset``, the task's
+  ``reset`` (detections, the gripper's start, the sunlight), one IR sample;
+* ``step``: check the action, the task's ``act``, one IR sample, the task's ``evaluate``.
+
+The observation is ``berry_env.observation``'s layout, relative to the task's current
+detection, with the task's extra values appended.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from berry_env import config as cfgmod
+from berry_env import portable_math as pm
+from berry_env import observation as obsmod
+from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
+from berry_env.gripper.kinematics import cable_length
+from berry_env.perception.ir_array import IRSensorArray
+from berry_env.perception.ir_sensor import IRSensorSpec
+from berry_env.sim.scene import sample_scene, scene_capacity
+from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
+from berry_env.sim.world import BerryWorld
+from berry_env.tasks.pick import RewardWeights, inside_ring_all
+
+OBS_MODES = ("default", "privileged", "depth")
+REWARD_TYPES = ("dense", "sparse")
+DEPTH_FAR = 0.30
+"""[m] the depth image's far plane (255 = this far or farther)."""
+DEPTH_SIZE = 48
+"""[px] side of the depth image (SB3's default CnnPolicy needs at least 36 x 36)."""
+RENDER_WIDTH, RENDER_HEIGHT = 320, 240
+"""[px] size of ``render()``'s RGB image."""
+
+_CONSTRUCTOR_KWARGS = (
+    "render_mode", "obs_mode", "reward_type", "scene", "geometry",
+    *(f for f in RewardWeights.__dataclass_fields__),
+)
+
+_GEOMETRY_FIELDS = tuple(f.name for f in dataclasses.fields(GripperGeometry))
+
+
+def _short(value: Any, limit: int = 200) -> str:
+    """``repr(value)``, cut to ``limit`` characters (error messages name the value, not a megabyte of it)."""
+    try:
+        text = repr(value)
+    except Exception:  # pragma: no cover - a repr that raises
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 5] + " ...>"
+
+
+def _is_real(value: Any) -> bool:
+    """A Python or NumPy int or float (not a bool, a string or a complex number)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def resolve_geometry(geometry: GripperGeometry | Mapping | None) -> GripperGeometry:
+    """The env's ``geometry`` kwarg as a checked GripperGeometry: ``None`` (the default design), a
+    GripperGeometry, or a dict of some of its fields (the rest default).
+
+    ValueError, naming the field and the value, for an unknown field, a value that is not a finite
+    number (bools and strings included), and a mechanism that cannot work (GripperGeometry's own
+    checks, and these: servo travel over 180 deg, blade stroke over 180 deg, fingers wider than a
+    sixth of the joint circle, active fingers not 120 deg apart, a cable that does not lengthen
+    steadily as the servo opens the fingers).
+    """
+    if geometry is None:
+        return DEFAULT_GEOMETRY
+    if isinstance(geometry, GripperGeometry):
+        values = {name: getattr(geometry, name) for name in _GEOMETRY_FIELDS}
+    elif isinstance(geometry, Mapping):
+        unknown = [k for k in geometry if k not in _GEOMETRY_FIELDS]
+        if unknown:
+            raise ValueError(f"geometry: unknown field(s) {unknown}; valid fields: {sorted(_GEOMETRY_FIELDS)}")
+        values = dict(geometry)
+    else:
+        raise ValueError(f"geometry must be a GripperGeometry or a dict of its fields, got {_short(geometry)}")
+    for name, value in values.items():
+        if name == "ir_sensor_azimuths":
+            if not (isinstance(value, (tuple, list)) and len(value) == 3
+                    and all(cfgmod.is_number(v) for v in value)):
+                raise ValueError(f"geometry: ir_sensor_azimuths = {_short(value)} must be three finite angles [rad]")
+            values[name] = tuple(float(v) for v in value)
+        elif not cfgmod.is_number(value):
+            raise ValueError(f"geometry: {name} = {_short(value)} must be a finite number (SI units: m, rad)")
+    if not isinstance(geometry, GripperGeometry):
+        geometry = GripperGeometry(**values)  # its __post_init__ checks the mechanism, naming the value
+    g = geometry
+    if g.max_servo_angle - g.min_servo_angle > math.pi:
+        raise ValueError(
+            f"impossible geometry: servo travel from min_servo_angle {math.degrees(g.min_servo_angle):.2f} deg to "
+            f"max_servo_angle {math.degrees(g.max_servo_angle):.2f} deg is more than a servo's 180 deg"
+        )
+    if g.max_cutter_angle > math.pi:
+        raise ValueError(
+            f"impossible geometry: cutter_ratio {g.cutter_ratio!r} x -min_servo_angle "
+            f"{math.degrees(-g.min_servo_angle):.2f} deg turns the blades {math.degrees(g.max_cutter_angle):.1f} deg, "
+            "more than 180 deg"
+        )
+    if 6.0 * g.finger_width > 2.0 * math.pi * g.joint_circle_radius:
+        raise ValueError(
+            f"impossible geometry: finger_width {g.finger_width * 1e3:.2f} mm is more than a sixth of the joint "
+            f"circle ({2.0 * math.pi * g.joint_circle_radius / 6.0 * 1e3:.2f} mm): the six fingers would overlap"
+        )
+    az = np.sort(np.mod(g.ir_sensor_azimuths, 2.0 * math.pi))
+    gaps = np.diff(np.append(az, az[0] + 2.0 * math.pi))
+    if not np.allclose(gaps, 2.0 * math.pi / 3.0, atol=1e-6):
+        raise ValueError(
+            f"impossible geometry: ir_sensor_azimuths {g.ir_sensor_azimuths!r} must be 120 deg apart "
+            "(the six fingers alternate active and cover every 60 deg)"
+        )
+    phi = np.linspace(0.0, g.max_servo_angle, 65)
+    if not np.all(np.diff(cable_length(phi, g)) > 0.0):
+        raise ValueError(
+            "impossible geometry: the cable geometry (servo_horn_radius, servo_horn_angle, cable_guide_x, "
+            f"cable_guide_y = {g.servo_horn_radius!r}, {g.servo_horn_angle!r}, {g.cable_guide_x!r}, "
+            f"{g.cable_guide_y!r}) does not lengthen the cable steadily from phi = 0 to max_servo_angle: "
+            "the fingers would not open monotonically"
+        )
+    return geometry
+
+
+class _RenderModes(list):
+    """The render modes: a list whose ``in`` raises ValueError, naming the value, for a
+    render_mode that is neither None nor a string.  ``gym.make`` tests
+    ``render_mode not in metadata["render_modes"]`` before it builds the env and then calls
+    ``render_mode.endswith``, an AttributeError for ``render_mode=1``; this gives the env's own
+    error there instead."""
+
+    def __contains__(self, value) -> bool:
+        if value is not None and not isinstance(value, str):
+            raise ValueError(f"render_mode={value!r} is not one of {[None, *self]}")
+        return super().__contains__(value)
+
+
+class BerryEnv(gym.Env, EzPickle):
+    """A berry_env env: a task on a ``BerryWorld`` (see the module docstring).  Subclasses set
+    ``task_class``, ``default_scene`` and ``obs_modes``."""
+
+    metadata = {"render_modes": _RenderModes(["human", "rgb_array"]), "render_fps": 20}
+    task_class: type
+    default_scene: str
+    obs_modes: tuple[str, ...] = ("default",)
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        obs_mode: str = "default",
+        reward_type: str = "dense",
+        scene: str = "",
+        geometry: GripperGeometry | dict | None = None,
+        alignment_weight: float = RewardWeights.alignment_weight,
+        swallow_weight: float = RewardWeights.swallow_weight,
+        neighbour_weight: float = RewardWeights.neighbour_weight,
+        damage_weight: float = RewardWeights.damage_weight,
+        time_weight: float = RewardWeights.time_weight,
+        success_weight: float = RewardWeights.success_weight,
+        failure_weight: float = RewardWeights.failure_weight,
+        **overrides: Any,
+    ) -> None:
+        if isinstance(scene, str) and scene == "":  # not given: the env's own scene
+            scene = self.default_scene
+        EzPickle.__init__(
+            self, render_mode=render_mode, obs_mode=obs_mode, reward_type=reward_type, scene=scene,
+            geometry=geometry, alignment_weight=alignment_weight, swallow_weight=swallow_weight,
+            neighbour_weight=neighbour_weight, damage_weight=damage_weight, time_weight=time_weight,
+            success_weight=success_weight, failure_weight=failure_weight, **overrides,
+        )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:  # a non-string raises there
+            raise ValueError(f"render_mode={render_mode!r} is not one of {[None, *self.metadata['render_modes']]}")
+        if not (isinstance(obs_mode, str) and obs_mode in self.obs_modes):
+            raise ValueError(f"obs_mode={obs_mode!r} is not one of {list(self.obs_modes)} for {type(self).__name__}")
+        if not (isinstance(reward_type, str) and reward_type in REWARD_TYPES):
+            raise ValueError(f"reward_type={reward_type!r} is not one of {list(REWARD_TYPES)}")
+        scene_over = {k: v for k, v in overrides.items() if k in cfgmod.SCENE_SCHEMA}
+        sensor_over = {k: v for k, v in overrides.items() if k in cfgmod.SENSOR_SCHEMA}
+        unknown = sorted(set(overrides) - set(scene_over) - set(sensor_over), key=repr)
+        if unknown:
+            valid = sorted(_CONSTRUCTOR_KWARGS) + sorted(cfgmod.SCENE_SCHEMA) + sorted(cfgmod.SENSOR_SCHEMA)
+            raise ValueError(f"unknown keyword argument(s) {unknown} for {type(self).__name__}; valid: {valid}")
+        self.scene_config = cfgmod.merged(cfgmod.load_scene(scene), scene_over, cfgmod.SCENE_SCHEMA, "gym.make kwargs")
+        sensor_cfg = cfgmod.merged(cfgmod.load_sensor(), sensor_over, cfgmod.SENSOR_SCHEMA, "gym.make kwargs")
+        geometry = resolve_geometry(geometry)
+        self.geometry = geometry
+        self.weights = RewardWeights(
+            alignment_weight, swallow_weight, neighbour_weight, damage_weight, time_weight, success_weight,
+            failure_weight,
+        )
+        self.render_mode = render_mode
+        self.obs_mode = obs_mode
+        self.sparse = reward_type == "sparse"
+        ir_fields = {k: sensor_cfg[k] for k in ("read_noise", "full_sun_ambient", "signal_at_peak",
+                                                 "falloff_exponent", "adc_full_scale")}
+        self.ir_spec = IRSensorSpec(**ir_fields)
+        self.sim_spec = SimSpec()
+        self.mount_spec = MountSpec()
+        self.world = BerryWorld(
+            geometry, self.sim_spec, ServoSpec(), self.mount_spec, MaterialSpec(),
+            gui=render_mode == "human", visual=render_mode is not None or obs_mode == "depth",
+        )
+        self.ir_sensors = IRSensorArray(self.ir_spec, led_filter=sensor_cfg["led_filter"],
+                                        calibration=sensor_cfg["calibration"])
+        self.task = self.task_class(self.weights, self.sparse)
+        self.dt = self.sim_spec.control_period
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.dt}
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.task.action_size,), dtype=np.float32)
+        low, high = obsmod.state_bounds(geometry)
+        # the default observation's bounds, as float64 for the clip in every step
+        self._state_low, self._state_high = low.astype(np.float64), high.astype(np.float64)
+        state_space = spaces.Box(low, high, dtype=np.float32)
+        extra = self.task.extra_layout
+        if extra is not None:
+            self.observation_space = spaces.Box(
+                np.concatenate([low, extra.low]).astype(np.float32),
+                np.concatenate([high, extra.high]).astype(np.float32), dtype=np.float32,
+            )
+        elif obs_mode == "privileged":
+            self.observation_space = spaces.Box(
+                np.concatenate([low, -np.ones(obsmod.PRIVILEGED.size, np.float32)]),
+                np.concatenate([high, np.ones(obsmod.PRIVILEGED.size, np.float32)]), dtype=np.float32,
+            )
+        elif obs_mode == "depth":
+            self.observation_space = spaces.Dict({
+                "state": state_space,
+                "depth": spaces.Box(0, 255, shape=(1, DEPTH_SIZE, DEPTH_SIZE), dtype=np.uint8),
+            })
+        else:
+            self.observation_space = state_space
+        self._state_buffer = np.empty(obsmod.STATE.size, dtype=np.float64)
+        self._episode_over = True
+        self._closed = False
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        # options first: a rejected reset leaves the env (its RNG and the episode under way) as it was
+        episode_cfg = cfgmod.merged(self.scene_config, options, cfgmod.SCENE_SCHEMA, "reset(options=...)")
+        super().reset(seed=seed)
+        scene = sample_scene(episode_cfg, self.np_random)
+        self.world.reset(scene, punnet=self.task.punnet, capacity=scene_capacity(episode_cfg))
+        self.task.reset(self.world, self.ir_sensors, self.np_random)
+        self._episode_over = False
+        self._sample_ir()
+        return self.observation(), self.task.reset_info(self.world)
+
+    def step(self, action):
+        if self._episode_over:
+            raise RuntimeError("the episode has ended (or reset() was never called): call reset() before step()")
+        a = self._validate_action(action)
+        self.task.act(self.world, a)
+        self._sample_ir()
+        reward, terminated, info = self.task.evaluate(self.world)
+        self._episode_over = terminated
+        return self.observation(), float(reward), bool(terminated), False, info
+
+    @property
+    def detection(self):
+        """The camera's detection the observation is relative to now (the task's)."""
+        return self.task.detection
+
+    def observation(self):
+        """The observation of the episode now (what ``reset`` and ``step`` return)."""
+        w, task = self.world, self.task
+        state = obsmod.encode_state(
+            self._state_buffer, self._ir_counts, w.servo_angle, w.mount_position() - task.detection.shoulder_centre,
+            task.detection.shoulder_diameter, w.mount_velocity, task.cut_done, w.sim_time, task.time_limit_s,
+            self.ir_spec, self.geometry, self.mount_spec,
+        )
+        # np.minimum(np.maximum(...)) is np.clip to the bit, at half its cost on 13 numbers
+        state = np.minimum(np.maximum(state, self._state_low), self._state_high).astype(np.float32)
+        extra = task.extra_observation(w)
+        if extra is not None:
+            return np.concatenate([state, extra]).astype(np.float32)
+        if self.obs_mode == "privileged":
+            return np.concatenate([state, self._privileged()]).astype(np.float32)
+        if self.obs_mode == "depth":
+            return {"state": state, "depth": self._depth_image()}
+        return state
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        c = self.world.image_client()
+        focus = self.task.detection.shoulder_centre - np.array([0.0, 0.0, 0.03])
+        view = c.computeViewMatrix((focus + np.array([0.22, -0.30, -0.02])).tolist(), focus.tolist(), [0, 0, 1])
+        proj = c.computeProjectionMatrixFOV(50.0, RENDER_WIDTH / RENDER_HEIGHT, 0.02, 3.0)
+        img = c.getCameraImage(RENDER_WIDTH, RENDER_HEIGHT, view, proj, renderer=c.ER_TINY_RENDERER,
+                               lightDirection=[0.4, -0.6, 1.0], shadow=0)
+        rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (RENDER_HEIGHT, RENDER_WIDTH, 4))
+        return rgba[:, :, :3].copy()
+
+    def close(self):
+        if not self._closed:
+            self.world.close()
+            self._closed = True
+        super().close()
+
+    # -------------------------------------------------------------- internals
+    def _sample_ir(self) -> None:
+        self._ir_counts, self._ir_dist, _ = self.ir_sensors.sample(self.world, self.np_random)
+
+    def _validate_action(self, action) -> np.ndarray:
+        """The action as a float64 copy clipped to the box; ValueError, naming the value, for
+        another shape, NaN or Inf, or entries that are not real numbers.  Changes nothing."""
+        if type(action) is np.ndarray and action.dtype.kind in "fiu":  # the hot path: ~3 us in all
+            a = action
+        else:
+            a = self._coerce_action(action)
+        shape = self.action_space.shape
+        if a.shape != shape:
+            raise ValueError(f"action must have shape {shape}, got shape {a.shape}: {_short(action)}")
+        a = a.astype(np.float64)
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            values = ", ".join(f"action[{i}] = {a[i]}" for i in bad)
+            raise ValueError(f"action must be finite: NaN or Inf at index {bad} ({values}), got {_short(action)}")
+        return a.clip(-1.0, 1.0)
+
+    def _coerce_action(self, action) -> np.ndarray:
+        """Anything but a plain numeric ndarray as a numeric ndarray, or a ValueError naming it."""
+        want = f"{self.action_space.shape[0]} real numbers (an array of floats or ints)"
+        if action is None or isinstance(action, (str, bytes, bytearray, Mapping, set, frozenset)):
+            raise ValueError(f"action must be {want}, got {type(action).__name__} {_short(action)}")
+        if isinstance(action, np.ma.MaskedArray) and np.ma.is_masked(action):
+            raise ValueError(f"action must be {want}, got a masked array with masked entries: {_short(action)}")
+        try:
+            a = np.asarray(action)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"action must be {want}, got {_short(action)} ({exc})") from exc
+        kind = a.dtype.kind
+        if kind == "O":  # e.g. a list holding None, or Python ints too large for int64
+            values = []
+            for i, v in enumerate(a.ravel().tolist()):
+                if not _is_real(v):
+                    raise ValueError(f"action must be {want}, got {_short(v, 80)} at (flat) index {i} of {_short(action)}")
+                try:
+                    values.append(float(v))
+                except OverflowError as exc:
+                    raise ValueError(
+                        f"action must be finite, got a number too large for a float at (flat) index {i}: {_short(v, 80)}"
+                    ) from exc
+            a = np.array(values, dtype=np.float64).reshape(a.shape)
+        elif kind == "b":
+            raise ValueError(f"action must be {want}, got booleans: {_short(action)}")
+        elif kind not in "fiu":
+            raise ValueError(f"action must be {want}, got dtype {a.dtype}: {_short(action)}")
+        elif isinstance(action, (list, tuple)) and any(isinstance(v, (bool, np.bool_)) for v in action):
+            raise ValueError(f"action must be {want}, got a bool in {_short(action)}")
+        return a
+
+    def _privileged(self) -> np.ndarray:
+        w = self.world
+        pos = w.mount_position()
+        rel = w.fruit_states()[2] - pos
+        nearest = 1 + np.argsort(pm.norm(rel[1:]), kind="stable")[:3]
+        ring = inside_ring_all(w)
+        extra = obsmod.encode_privileged(
+            np.zeros(obsmod.PRIVILEGED.size), w.fruit_shoulder_centre(0) - pos, w.berries[0].spec.shoulder_diameter,
+            self._ir_dist, rel[nearest], w.berries[0].attached, ring[0], self.task.state.damaged[0], ring[1:].sum(),
+        )
+        return np.clip(extra, -1.0, 1.0).astype(np.float32)
+
+    def _depth_image(self) -> np.ndarray:
+        w, g = self.world, self.geometry
+        c = w.image_client()
+        eye = w.mount_position() + np.array([0.0, 0.0, -g.container_height + 0.01])
+        view = c.computeViewMatrix(eye.tolist(), (eye + np.array([0.0, 0.0, 1.0])).tolist(), [0, 1, 0])
+        near = 0.01
+        proj = c.computeProjectionMatrixFOV(60.0, 1.0, near, DEPTH_FAR)
+        img = c.getCameraImage(DEPTH_SIZE, DEPTH_SIZE, view, proj, renderer=c.ER_TINY_RENDERER)
+        buf = np.reshape(np.asarray(img[3], dtype=np.float64), (DEPTH_SIZE, DEPTH_SIZE))
+        depth = DEPTH_FAR * near / (DEPTH_FAR - (DEPTH_FAR - near) * buf)
+        return np.rint(np.clip(depth / DEPTH_FAR, 0.0, 1.0) * 255.0).astype(np.uint8)[None]
+
+
+__all__ = ["BerryEnv", "DEPTH_FAR", "DEPTH_SIZE", "OBS_MODES", "REWARD_TYPES", "resolve_geometry"]

@@ -1,0 +1,150 @@
+"""The packages are layers that point one way, bottom to top: ``berry_env`` (the envs),
+``baselines`` (the paper's controller, the Harvest controller, the privileged oracle),
+``agents`` (training, evaluation, the benchmark) and ``berry_cli`` (the ``berry`` command).
+A package imports only the ones below it, and no module imports another module's private
+(leading underscore) name.  Both are read from the source, so an import inside a function
+counts as much as one at the top of a file."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LAYERS = ("berry_env", "baselines", "agents", "berry_cli")
+"""Bottom to top."""
+
+
+def _python_files() -> list[Path]:
+    files = []
+    for package in LAYERS:
+        files += sorted(p for p in (ROOT / package).rglob("*.py") if "__pycache__" not in p.parts)
+    return files
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _is_private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _imports(path: Path):
+    """(line, module imported from or imported, names imported from it or None, source text) for
+    every import statement of ``path``, wherever it is, relative ones resolved; and for every
+    ``importlib.import_module("...")`` / ``__import__("...")`` of a constant name."""
+    source = path.read_text(encoding="utf-8")
+    tree = ast.parse(source, str(path))
+    module = _module_name(path)
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name, None, ast.get_source_segment(source, node)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            yield node.lineno, target, [a.name for a in node.names], ast.get_source_segment(source, node)
+        elif (isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant)
+              and isinstance(node.args[0].value, str)):
+            func = node.func
+            name = func.attr if isinstance(func, ast.Attribute) else func.id if isinstance(func, ast.Name) else None
+            if name in ("import_module", "__import__"):
+                yield node.lineno, node.args[0].value, None, ast.get_source_segment(source, node)
+
+
+def _layer_of(module: str) -> int | None:
+    top = module.split(".")[0]
+    return LAYERS.index(top) if top in LAYERS else None
+
+
+def test_the_packages_exist():
+    for package in LAYERS:
+        assert (ROOT / package / "__init__.py").is_file(), package
+    assert len(_python_files()) > 20
+
+
+def test_no_package_imports_a_package_above_it():
+    problems = []
+    for path in _python_files():
+        own = _layer_of(_module_name(path))
+        for line, target, _names, text in _imports(path):
+            layer = _layer_of(target)
+            if layer is not None and layer > own:
+                problems.append(f"{path.relative_to(ROOT)}:{line}: {LAYERS[own]} imports {LAYERS[layer]} "
+                                f"(above it): {text}")
+    assert not problems, "imports that point up the layers " + " < ".join(LAYERS) + ":\n" + "\n".join(problems)
+
+
+def test_no_module_imports_a_private_name():
+    problems = []
+    for path in _python_files():
+        for line, target, names, text in _imports(path):
+            if target == "__future__":
+                continue
+            where = f"{path.relative_to(ROOT)}:{line}"
+            private_parts = [p for p in target.split(".")[1:] if _is_private(p)]
+            if private_parts:
+                problems.append(f"{where}: imports the private module {target!r}: {text}")
+            for name in names or []:
+                if _is_private(name):
+                    problems.append(f"{where}: imports the private name {name!r} of {target!r}: {text}")
+    assert not problems, "imports of private names:\n" + "\n".join(problems)
+
+
+def test_the_checks_see_imports_inside_functions_and_relative_ones(tmp_path, monkeypatch):
+    """The checks above catch what they are meant to, in a stand-in tree."""
+    (tmp_path / "berry_env" / "sub").mkdir(parents=True)
+    for package in LAYERS[1:]:
+        (tmp_path / package).mkdir()
+        (tmp_path / package / "__init__.py").write_text("")
+    (tmp_path / "berry_env" / "__init__.py").write_text("")
+    (tmp_path / "berry_env" / "sub" / "__init__.py").write_text("")
+    (tmp_path / "berry_env" / "sub" / "m.py").write_text(
+        "from __future__ import annotations\n"
+        "from . import __version__\n"
+        "def f():\n"
+        "    from agents.evaluation import evaluate\n"
+        "    import berry_cli.cli\n"
+        "    from ..x import _hidden\n"
+        "    import importlib\n"
+        "    importlib.import_module('baselines.oracle')\n")
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    found = [(line, target, names) for line, target, names, _ in _imports(tmp_path / "berry_env" / "sub" / "m.py")]
+    assert (2, "berry_env.sub", ["__version__"]) in found
+    assert (6, "berry_env.x", ["_hidden"]) in found
+    ups = {target for _, target, _ in found if (_layer_of(target) or 0) > 0}
+    assert ups == {"agents.evaluation", "berry_cli.cli", "baselines.oracle"}
+    try:
+        test_no_package_imports_a_package_above_it()
+    except AssertionError as exc:
+        assert "berry_env/sub/m.py:4: berry_env imports agents" in str(exc)
+    else:
+        raise AssertionError("an upward import inside a function went unseen")
+    try:
+        test_no_module_imports_a_private_name()
+    except AssertionError as exc:
+        assert "berry_env/sub/m.py:6: imports the private name '_hidden'" in str(exc)
+        assert "__version__" not in str(exc) and "__future__" not in str(exc)
+    else:
+        raise AssertionError("a private import went unseen")
+
+
+def test_importing_berry_env_imports_no_layer_above_and_no_learning_library():
+    code = (
+        "import sys, berry_env\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('agents', 'baselines', 'berry_cli', 'torch', 'stable_baselines3'))\n"
+        "assert not bad, bad\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]

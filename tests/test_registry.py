@@ -1,0 +1,146 @@
+"""The policy registry (agents.registry): the built-in names, SB3 model paths, registering more,
+and the errors for what it does not know."""
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import berry_env  # noqa: F401  (registers the ids)
+from agents import registry
+from agents.registry import BUILTIN_POLICIES, HarvestBaseline, RandomPolicy, make_policy, policy_names, register_policy
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def pick_env():
+    env = gym.make("berry_env/PickIsolated-v0")
+    yield env
+    env.close()
+
+
+@pytest.fixture
+def clean_registry(monkeypatch):
+    monkeypatch.setattr(registry, "_FACTORIES", dict(registry._FACTORIES))
+
+
+def test_builtin_names_and_what_they_build(pick_env):
+    from baselines import PaperController
+    from baselines.oracle import OraclePolicy
+
+    assert policy_names()[:3] == BUILTIN_POLICIES == ("baseline", "random", "oracle")
+    assert isinstance(make_policy("baseline", pick_env), PaperController)
+    assert isinstance(make_policy("random", pick_env), RandomPolicy)
+    assert isinstance(make_policy("oracle", pick_env), OraclePolicy)
+    ctl = make_policy("baseline", pick_env, controller_overrides={"target_x_mm": 4.0})
+    assert ctl.config.target_x_mm == pytest.approx(4.0)
+    assert ctl.calibration is pick_env.unwrapped.ir_sensors.calibration
+    harvest = gym.make("berry_env/Harvest-v0")
+    try:
+        assert isinstance(make_policy("baseline", harvest), HarvestBaseline)
+    finally:
+        harvest.close()
+
+
+def test_the_evaluator_and_the_command_use_the_registry(pick_env, clean_registry):
+    import agents.evaluation
+    from berry_cli import cli
+
+    assert agents.evaluation.make_policy is make_policy  # the evaluator makes its policies here
+    register_policy("still", StayStill)
+    assert isinstance(cli._make_policy("still", pick_env), StayStill)
+
+
+def test_unknown_names_name_the_value_and_the_choices(pick_env):
+    with pytest.raises(ValueError, match=r"unknown policy 'nope': choose one of \['baseline', 'random', 'oracle'\]"):
+        make_policy("nope", pick_env)
+    with pytest.raises(ValueError, match=r"unknown policy 'no/such/model.zip': no such model file; choose one of"):
+        make_policy("no/such/model.zip", pick_env)
+    with pytest.raises(ValueError, match=r"policy 'oracle' takes no option\(s\) \['controller_overrides'\]"):
+        make_policy("oracle", pick_env, controller_overrides={"target_x_mm": 4.0})
+    with pytest.raises(ValueError, match=r"policy 'baseline' takes no option\(s\) \['backend'\]"):
+        make_policy("baseline", pick_env, backend="torch")
+    make_policy("oracle", pick_env, controller_overrides=None, backend=None)  # None: the defaults
+
+
+class StayStill:
+    def __init__(self, env, push: float = 0.0) -> None:
+        self.action = np.full(env.action_space.shape, push, dtype=np.float32)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return self.action, state
+
+
+def test_a_registered_policy_is_evaluated_by_name(clean_registry):
+    from agents.evaluation import evaluate
+
+    register_policy("still", StayStill)
+    assert policy_names() == (*BUILTIN_POLICIES, "still")
+    result = evaluate("still", "berry_env/PickIsolated-v0", 1, seed=3)
+    assert result["policy"] == "still" and result["episodes"] == 1 and result["success_rate"] == 0.0
+    env = gym.make("berry_env/PickIsolated-v0")
+    try:
+        assert make_policy("still", env, push=0.25).action[0] == pytest.approx(0.25)
+        with pytest.raises(ValueError, match=r"policy 'still' takes no option\(s\) \['pull'\]; its options: \['push'\]"):
+            make_policy("still", env, pull=1.0)
+    finally:
+        env.close()
+
+
+def test_register_policy_refuses_what_it_cannot_name(clean_registry):
+    with pytest.raises(ValueError, match="already registered"):
+        register_policy("baseline", StayStill)
+    register_policy("baseline", StayStill, replace=True)
+    with pytest.raises(ValueError, match="SB3 model paths"):
+        register_policy("mine.zip", StayStill)
+    with pytest.raises(ValueError, match="non-empty string"):
+        register_policy("", StayStill)
+    with pytest.raises(TypeError, match="callable"):
+        register_policy("thing", 3)
+
+
+def test_a_model_zip_goes_through_the_portable_backend(pick_env, monkeypatch):
+    from agents.portable_policy import PortablePolicy
+    from agents.residual import ResidualAgent
+
+    monkeypatch.delenv("BERRY_POLICY_BACKEND", raising=False)
+    path = ROOT / "agents" / "policies" / "ppo_dense_residual.zip"
+    agent = make_policy(str(path), pick_env)
+    assert isinstance(agent, ResidualAgent) and isinstance(agent.model, PortablePolicy)
+    assert isinstance(make_policy(str(path.with_suffix("")), pick_env), ResidualAgent)  # PATH for PATH.zip
+
+
+def test_a_module_attribute_policy_is_evaluated_in_worker_processes_too(tmp_path, monkeypatch):
+    """``module:attribute`` names a factory that every process imports itself: the same records
+    with two workers as with one, and the CLI takes it."""
+    from agents.evaluation import evaluate
+    from berry_cli import cli
+
+    (tmp_path / "lab_policies.py").write_text(
+        "import numpy as np\n\n"
+        "class Rise:\n"
+        "    \"\"\"Up for 10 steps, then the cut (the episode ends before its time limit).\"\"\"\n\n"
+        "    def __init__(self, env):\n"
+        "        self.steps = 0\n\n"
+        "    def reset(self, index=0):\n"
+        "        self.steps = 0\n\n"
+        "    def predict(self, observation, state=None, episode_start=None, deterministic=True):\n"
+        "        self.steps += 1\n"
+        "        return np.array([0, 0, 1, -1, 1 if self.steps > 10 else -1], dtype=np.float32), state\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    one = evaluate("lab_policies:Rise", "berry_env/PickIsolated-v0", 2, seed=5, workers=1)
+    two = evaluate("lab_policies:Rise", "berry_env/PickIsolated-v0", 2, seed=5, workers=2)
+    assert [r["episode_hash"] for r in one["episodes_detail"]] == [r["episode_hash"] for r in two["episodes_detail"]]
+    assert one["success_rate"] == 0.0 and all(r["steps"] == 11 for r in one["episodes_detail"])
+    env = gym.make("berry_env/PickIsolated-v0")
+    try:
+        assert type(cli._make_policy("lab_policies:Rise", env)).__name__ == "Rise"
+    finally:
+        env.close()
+    for bad, match in (("lab_policies:Fall", "has no attribute 'Fall'"), ("no_such_module_x:Rise", "does not import")):
+        with pytest.raises(ValueError, match=match):
+            make_policy(bad, gym.make("berry_env/PickIsolated-v0"))
