@@ -15,6 +15,7 @@ episode was seen in training.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
 from pathlib import Path
@@ -35,33 +36,53 @@ def shipped_policies(policy_dir: Path = POLICY_DIR) -> list[Path]:
 
 
 def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str | Path = "results/bench",
-        policies: list[str] | None = None, oracle: bool = True) -> list[dict]:
+        policies: list[str] | None = None, oracle: bool = True, ray: str | None = None) -> list[dict]:
     """Evaluate the baseline, ``policies`` (SB3 zips; default the shipped ones) and, with
     ``oracle``, the privileged oracle on every Pick env, seeds ``seed`` .. ``seed + episodes - 1``;
     write ``bench.md``, ``bench.json`` and ``bench.png`` under ``out`` and return the results.
     A policy may also be any name ``agents.registry`` knows; an unknown one is a ValueError before
-    anything runs."""
+    anything runs.  With ``ray`` (a Ray address, ``"auto"`` or ``"local"``) the episodes run as Ray
+    tasks on that cluster instead of ``workers`` processes: the same records."""
     names = ["baseline"] + [str(p) for p in (policies if policies is not None else shipped_policies())]
     names += ["oracle"] if oracle else []
     for name in names:
         check_policy_name(name)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    results = []
     t0 = time.time()
+    if ray is not None:
+        from agents.ray_eval import connected
+
+        cluster = connected(ray)  # one connection for every evaluation of the bench
+    else:
+        cluster = contextlib.nullcontext()
+    with cluster:
+        results = _evaluate_all(names, episodes, seed, workers, ray)
+    _write(results, names, episodes, seed, workers, out, oracle, time.time() - t0, ray)
+    return results
+
+
+def _evaluate_all(names: list[str], episodes: int, seed: int, workers: int, ray: str | None) -> list[dict]:
+    """Every bench row: each policy on each Pick env, paired with the controller's run."""
+    results = []
     for env_id in PICK_ENVS:
         baseline = None
         for name in names:
-            r = evaluate(name, env_id, episodes, seed, workers, progress=True)
+            r = evaluate(name, env_id, episodes, seed, workers, progress=True, ray=ray)
             r["policy"] = Path(name).stem if name.endswith(".zip") else ORACLE_ROW if name == "oracle" else name
             if name == "baseline":
                 baseline = r
             else:  # episode by episode against the controller's run on the same seeds
                 r["vs_baseline"] = paired_comparison(r["episodes_detail"], baseline["episodes_detail"])
             results.append(r)
-    wall = time.time() - t0
+    return results
+
+
+def _write(results, names, episodes, seed, workers, out, oracle, wall, ray) -> None:
+    """``bench.md``, ``bench.json`` and ``bench.png`` of a bench run, under ``out``."""
     table = markdown_table(results)
-    command = f"berry bench --episodes {episodes} --seed {seed} --workers {workers}" + ("" if oracle else " --no-oracle")
+    command = (f"berry bench --episodes {episodes} --seed {seed} "
+               + (f"--ray {ray}" if ray is not None else f"--workers {workers}") + ("" if oracle else " --no-oracle"))
     header = (f"`{command}`: {episodes} episodes per env "
               f"and policy, seeds {seed}..{seed + episodes - 1} (held out from training), {wall:.0f} s wall time.\n\n")
     if len(names) > 1:  # the paired column is there
@@ -77,7 +98,6 @@ def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str |
                                                 "rows": results}, indent=1))
     _plot(results, out / "bench.png")
     print(header + table)
-    return results
 
 
 def _portable_name(name: str) -> str:
@@ -86,7 +106,7 @@ def _portable_name(name: str) -> str:
     return path.name if path.suffix == ".zip" and path.resolve().parent == POLICY_DIR else name
 
 
-def check(reference: str | Path, workers: int = 2) -> list[str]:
+def check(reference: str | Path, workers: int = 2, ray: str | None = None) -> list[str]:
     """Run the bench that wrote ``reference`` (a ``bench.json``: same episodes, seeds and policies)
     again on this machine, into a temporary folder, and compare it with the file row by row, field
     by field and episode by episode (``episode_hash``).  Returns the differences as sentences; none
@@ -99,7 +119,7 @@ def check(reference: str | Path, workers: int = 2) -> list[str]:
     policies = [str(POLICY_DIR / p) if (POLICY_DIR / p).is_file() else p
                 for p in ref["policies"] if p not in ("baseline", "oracle")]
     with tempfile.TemporaryDirectory() as tmp:
-        rows = run(ref["episodes"], ref["seed"], workers, tmp, policies, ref["oracle"])
+        rows = run(ref["episodes"], ref["seed"], workers, tmp, policies, ref["oracle"], ray=ray)
     return compare_rows(json.loads(json.dumps(rows)), ref["rows"])
 
 
@@ -162,13 +182,17 @@ def main(argv=None) -> int:
     parser.add_argument("--check", metavar="BENCH_JSON", default=None,
                         help="run the bench that wrote this bench.json again and report every difference "
                              "(exit 1 if any): does this machine reproduce the committed table?")
+    parser.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS",
+                        help="run the episodes as Ray tasks on the cluster at ADDRESS (host:port; 'auto', the "
+                             "default: join this machine's Ray instance or start one; 'local': a new local one) "
+                             "instead of --workers processes: the same records")
     args = parser.parse_args(argv)
     if args.check:
-        problems = check(args.check, args.workers)
+        problems = check(args.check, args.workers, args.ray)
         for p in problems:
             print(f"- {p}")
         print(f"{args.check}: " + (f"{len(problems)} difference(s)" if problems else
                                    "every row, field and episode reproduced on this machine"))
         return 1 if problems else 0
-    run(args.episodes, args.seed, args.workers, args.out, args.policy, oracle=not args.no_oracle)
+    run(args.episodes, args.seed, args.workers, args.out, args.policy, oracle=not args.no_oracle, ray=args.ray)
     return 0

@@ -55,7 +55,9 @@ def paired_comparison(records: list[dict], reference: list[dict], key: str = "da
 
 
 @dataclass
-class _Job:
+class EvaluationJob:
+    """A chunk of an evaluation: the episodes of ``seeds`` of ``policy`` on ``env_id``."""
+
     policy: str
     env_id: str
     seeds: list[int]
@@ -90,7 +92,8 @@ def run_episode(env, policy, seed: int) -> dict:
     }
 
 
-def _worker(job: _Job) -> list[dict]:
+def run_chunk(job: EvaluationJob) -> list[dict]:
+    """The records of one chunk of an evaluation (a worker process's or a Ray task's share)."""
     env = gym.make(job.env_id, **job.env_kwargs)
     try:
         policy = make_policy(job.policy, env, controller_overrides=job.controller_overrides or None)
@@ -126,8 +129,12 @@ def summarise(records: list[dict], env_id: str, policy: str, seed: int) -> dict:
 
 
 def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: int = 1,
-             env_kwargs: dict | None = None, progress: bool = False, controller_overrides: dict | None = None) -> dict:
-    """Run ``policy`` for ``episodes`` episodes (seeds seed .. seed + episodes - 1) and summarise."""
+             env_kwargs: dict | None = None, progress: bool = False, controller_overrides: dict | None = None,
+             ray: str | None = None) -> dict:
+    """Run ``policy`` for ``episodes`` episodes (seeds seed .. seed + episodes - 1) and summarise:
+    in this process (``workers=1``), in ``workers`` worker processes, or, with ``ray`` (a Ray
+    address, ``"auto"`` or ``"local"``: ``agents.ray_eval``), as Ray tasks over a cluster's CPUs.
+    The records are the same every way."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if workers < 1:
@@ -136,7 +143,19 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
     seeds = list(range(seed, seed + episodes))
     bar = _progress(episodes) if progress else None
     records: list[dict] = []
-    if workers == 1:
+    if ray is not None:
+        from agents import ray_eval
+        from agents.registry import check_policy_name
+
+        check_policy_name(policy)
+
+        def make_jobs(cpus: int) -> list[EvaluationJob]:
+            chunks = ray_eval.split(seeds, ray_eval.chunk_count(len(seeds), cpus))
+            return [EvaluationJob(policy, env_id, chunk, env_kwargs, dict(controller_overrides or {}))
+                    for chunk in chunks]
+
+        records, _ = ray_eval.run_on_ray(make_jobs, ray, on_done=(lambda r: bar.update(len(r))) if bar else None)
+    elif workers == 1:
         env = gym.make(env_id, **env_kwargs)
         try:
             pol = make_policy(policy, env, controller_overrides=controller_overrides or None)
@@ -148,11 +167,11 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
             env.close()
     else:
         n_chunks = min(len(seeds), workers * 4)
-        jobs = [_Job(policy, env_id, [int(s) for s in chunk], env_kwargs, dict(controller_overrides or {}))
+        jobs = [EvaluationJob(policy, env_id, [int(s) for s in chunk], env_kwargs, dict(controller_overrides or {}))
                 for chunk in np.array_split(np.array(seeds), n_chunks)]
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ctx.Pool(workers) as pool:
-            for chunk in pool.imap(_worker, jobs):
+            for chunk in pool.imap(run_chunk, jobs):
                 records.extend(chunk)
                 if bar:
                     bar.update(len(chunk))

@@ -176,7 +176,8 @@ def _eval(args: argparse.Namespace) -> int:
     from agents.evaluation import evaluate, markdown_table, write_json
 
     env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
-    result = evaluate(args.policy, args.env, args.episodes, args.seed, args.workers, env_kwargs, progress=True)
+    result = evaluate(args.policy, args.env, args.episodes, args.seed, args.workers, env_kwargs, progress=True,
+                      ray=args.ray)
     print(markdown_table([result]))
     if args.json:
         write_json(result, args.json)
@@ -195,6 +196,8 @@ def _bench(args: argparse.Namespace) -> int:
         argv.append("--no-oracle")
     if args.check:
         argv += ["--check", args.check]
+    if args.ray is not None:
+        argv += ["--ray", args.ray]
     return bench_main(argv)
 
 
@@ -224,6 +227,9 @@ def _paper(args: argparse.Namespace) -> int:
     return 0
 
 
+RAY_HELP = ("run the episodes as Ray tasks on the cluster at ADDRESS (host:port; 'auto', the default: join this machine's Ray instance or start one; 'local': a new local one) instead of --workers processes: the same records (needs the ray extra)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="berry", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -250,6 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=50)
     ev.add_argument("--seed", type=int, default=0, help="episode k runs with seed SEED + k")
     ev.add_argument("--workers", type=int, default=1, help="worker processes (same results as 1)")
+    ev.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS", help=RAY_HELP)
     ev.add_argument("--json", default=None, help="write the metrics (and every episode) to this JSON file")
     ev.add_argument("--env-kwargs", default=None, help='JSON dict of gym.make kwargs, e.g. \'{"neighbours": [8, 9]}\'')
     ev.set_defaults(func=_eval)
@@ -259,6 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--episodes", type=int, default=50)
     be.add_argument("--seed", type=int, default=BENCH_SEED)
     be.add_argument("--workers", type=int, default=2)
+    be.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS", help=RAY_HELP)
     be.add_argument("--out", default="results/bench")
     be.add_argument("--policy", action="append", default=None, help="SB3 zip(s) to bench instead of the shipped ones")
     be.add_argument("--no-oracle", action="store_true", help="leave out the privileged oracle's reference rows")

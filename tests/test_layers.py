@@ -143,7 +143,7 @@ def test_importing_berry_env_imports_no_layer_above_and_no_learning_library():
     code = (
         "import sys, berry_env\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
-        "('agents', 'baselines', 'berry_cli', 'torch', 'stable_baselines3'))\n"
+        "('agents', 'baselines', 'berry_cli', 'torch', 'stable_baselines3', 'ray', 'yaml'))\n"
         "assert not bad, bad\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=False)
