@@ -352,6 +352,12 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="override the config's out_dir")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
+    from agents.rllib_train import is_rllib_config
+
+    if is_rllib_config(args.config):  # backend: rllib (agents/rllib_train.py)
+        from agents.rllib_train import main as rllib_main
+
+        return rllib_main(argv)
     cfg = load_config(args.config)
     if args.total_timesteps is not None:
         cfg["total_timesteps"] = args.total_timesteps

@@ -1,0 +1,185 @@
+"""Training with RLlib on a Ray cluster: ``berry train --config configs/rllib/<name>.yaml``.
+
+A config with ``backend: rllib`` trains RLlib's PPO (its new API stack) on a berry_env id:
+``num_env_runners`` env-runner actors (one CPU each, on any node of the cluster) sample the env,
+which is registered through Ray's env registry (``ray.tune.registry.register_env``) under its
+Gymnasium id, built with ``gym.make(env_id, **env_kwargs)`` and seeded from the config's
+``seed`` (RLlib's ``debugging(seed=...)``, one seed per env runner).  ``hyperparams`` go to
+``PPOConfig.training`` and ``model`` to the RLModule's ``DefaultModelConfig``.
+
+Each run writes to ``out_dir``: ``config.yaml`` (the config it ran), ``progress.csv`` (per
+iteration: env steps so far, the mean return and length of the iteration's episodes, env steps per
+second) and ``checkpoint/`` (``Algorithm.save_to_path``, every ``checkpoint_every`` iterations and
+at the end).  ``--resume DIR`` continues from such a checkpoint, its step count included.
+``RLlibPolicy`` runs a checkpoint's policy (deterministic: the action distribution's mean) with
+SB3's ``predict``, so ``agents.evaluation`` evaluates it on held-out seeds like any other policy.
+Needs the ``ray`` extra.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+from berry_env.config import load_yaml
+
+RLLIB_KEYS = {"backend", "algo", "env_id", "env_kwargs", "seed", "num_env_runners", "total_timesteps",
+              "checkpoint_every", "hyperparams", "model", "out_dir", "ray"}
+RLLIB_REQUIRED = {"backend", "algo", "env_id", "seed", "total_timesteps"}
+
+
+def load_config(path: str | Path) -> dict:
+    """Read and check an RLlib training YAML; unknown or missing keys are errors naming them."""
+    cfg = load_yaml(path)
+    unknown = sorted(set(cfg) - RLLIB_KEYS)
+    if unknown:
+        raise ValueError(f"{path}: unknown key(s) {unknown}; valid keys: {sorted(RLLIB_KEYS)}")
+    missing = sorted(RLLIB_REQUIRED - set(cfg))
+    if missing:
+        raise ValueError(f"{path}: missing key(s) {missing}")
+    if cfg["backend"] != "rllib":
+        raise ValueError(f"{path}: backend must be 'rllib' here, got {cfg['backend']!r}")
+    if str(cfg["algo"]).lower() != "ppo":
+        raise ValueError(f"{path}: algo {cfg['algo']!r}: the RLlib backend trains 'ppo'")
+    cfg.setdefault("env_kwargs", {})
+    cfg.setdefault("num_env_runners", 2)
+    cfg.setdefault("checkpoint_every", 10)
+    cfg.setdefault("hyperparams", {})
+    cfg.setdefault("model", {})
+    cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
+    cfg.setdefault("ray", "auto")
+    return cfg
+
+
+def is_rllib_config(path: str | Path) -> bool:
+    """Whether the training YAML at ``path`` says ``backend: rllib``."""
+    return load_yaml(path).get("backend") == "rllib"
+
+
+def _make_env(env_config: dict):
+    """The env of an RLlib env runner: ``gym.make`` of the config's id (berry_env imported in the
+    runner's process, which registers the ids)."""
+    import gymnasium as gym
+
+    import berry_env  # noqa: F401
+
+    env_config = dict(env_config)
+    return gym.make(env_config.pop("env_id"), **env_config.pop("env_kwargs", {}))
+
+
+def build_algorithm(cfg: dict):
+    """RLlib's PPO for ``cfg`` (a loaded config), on the Ray instance this process is connected to."""
+    from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+    from ray.tune.registry import register_env
+
+    register_env(cfg["env_id"], _make_env)
+    config = (
+        PPOConfig()
+        .environment(cfg["env_id"], env_config={"env_id": cfg["env_id"], "env_kwargs": dict(cfg["env_kwargs"])})
+        .env_runners(num_env_runners=int(cfg["num_env_runners"]), num_envs_per_env_runner=1)
+        .training(**dict(cfg["hyperparams"]))
+        .rl_module(model_config=DefaultModelConfig(**dict(cfg["model"])))
+        .debugging(seed=int(cfg["seed"]))
+    )
+    return config.build_algo()
+
+
+def train(cfg: dict, resume: str | Path | None = None, log=print) -> Path:
+    """Train until ``cfg["total_timesteps"]`` env steps (counting those of a run resumed from the
+    checkpoint ``resume``); returns the final checkpoint's folder."""
+    import yaml
+
+    from agents.ray_eval import connected
+
+    out = Path(cfg["out_dir"])
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    checkpoint = out / "checkpoint"
+    with connected(cfg["ray"]):
+        algo = build_algorithm(cfg)
+        try:
+            if resume is not None:
+                algo.restore_from_path(str(Path(resume).resolve()))
+            steps = _lifetime_steps(algo)
+            new_log = not (out / "progress.csv").exists()
+            with open(out / "progress.csv", "a", newline="", encoding="utf-8") as fh:
+                writer = csv.writer(fh)
+                if new_log:
+                    writer.writerow(["iteration", "env_steps", "episode_return_mean", "episode_len_mean",
+                                     "env_steps_per_s"])
+                while steps < cfg["total_timesteps"]:
+                    t0, before = time.perf_counter(), steps
+                    result = algo.train()
+                    steps = _lifetime_steps(algo, result)
+                    runners = result.get("env_runners", {})
+                    rate = (steps - before) / max(time.perf_counter() - t0, 1e-9)
+                    row = [result["training_iteration"], steps, runners.get("episode_return_mean"),
+                           runners.get("episode_len_mean"), round(rate, 1)]
+                    writer.writerow(row)
+                    fh.flush()
+                    log(f"iteration {row[0]}: {steps} env steps, return {row[2]}, {rate:.0f} env steps/s")
+                    if result["training_iteration"] % int(cfg["checkpoint_every"]) == 0:
+                        algo.save_to_path(str(checkpoint.resolve()))
+            algo.save_to_path(str(checkpoint.resolve()))
+        finally:
+            algo.stop()
+    return checkpoint
+
+
+def _lifetime_steps(algo, result: dict | None = None) -> int:
+    """Env steps sampled over the algorithm's whole life (a restored run's included)."""
+    if result is not None and "num_env_steps_sampled_lifetime" in result:
+        return int(result["num_env_steps_sampled_lifetime"])
+    from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME
+
+    value = algo.metrics.peek(NUM_ENV_STEPS_SAMPLED_LIFETIME, default=0)
+    return int(value or 0)
+
+
+class RLlibPolicy:
+    """The policy of an RLlib PPO checkpoint (``train``'s ``out_dir/checkpoint``) with SB3's
+    ``predict``: the action distribution's mean (deterministic), clipped to the action space."""
+
+    def __init__(self, env, checkpoint: str | Path) -> None:
+        import torch
+        from ray.rllib.core import DEFAULT_MODULE_ID
+        from ray.rllib.core.rl_module.rl_module import RLModule
+
+        path = Path(checkpoint) / "learner_group" / "learner" / "rl_module" / DEFAULT_MODULE_ID
+        self.module = RLModule.from_checkpoint(str(path.resolve()))
+        self.torch = torch
+        self.low, self.high = env.action_space.low, env.action_space.high
+        self.size = int(np.prod(env.action_space.shape))
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = self.torch.as_tensor(np.asarray(observation, dtype=np.float32)[None])
+        with self.torch.no_grad():
+            out = self.module.forward_inference({"obs": obs})
+        mean = out["action_dist_inputs"][0, : self.size].numpy()
+        return np.clip(mean, self.low, self.high).astype(np.float32), state
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="berry train", description="Train RLlib's PPO from a backend: rllib config.")
+    parser.add_argument("--config", required=True)
+    parser.add_argument("--resume", default=None, help="a checkpoint folder to continue from")
+    parser.add_argument("--total-timesteps", type=int, default=None, help="override the config's total_timesteps")
+    parser.add_argument("--out", default=None, help="override the config's out_dir")
+    parser.add_argument("--no-progress", action="store_true", help="no line per iteration")
+    args = parser.parse_args(argv)
+    cfg = load_config(args.config)
+    if args.total_timesteps is not None:
+        cfg["total_timesteps"] = args.total_timesteps
+    if args.out is not None:
+        cfg["out_dir"] = args.out
+    checkpoint = train(cfg, args.resume, log=(lambda *_: None) if args.no_progress else print)
+    print(f"trained RLlib PPO on {cfg['env_id']}: {checkpoint}")
+    return 0
+
+
+__all__ = ["RLlibPolicy", "build_algorithm", "is_rllib_config", "load_config", "main", "train"]

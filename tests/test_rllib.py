@@ -1,0 +1,68 @@
+"""Training with RLlib (``agents.rllib_train``): a short PPO run through ``berry train`` with its
+checkpoint, a resumed run that goes on from its step count, and the checkpoint's policy evaluated
+by the project's evaluator."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+import yaml
+
+pytest.importorskip("ray.rllib")
+
+from agents.rllib_train import RLlibPolicy, load_config  # noqa: E402
+from agents.train import main as berry_train  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _small_config(tmp_path: Path) -> Path:
+    cfg = yaml.safe_load((ROOT / "configs" / "rllib" / "ppo_isolated.yaml").read_text())
+    cfg["num_env_runners"] = 1
+    cfg["ray"] = "local"
+    cfg["hyperparams"].update(train_batch_size_per_learner=200, minibatch_size=100, num_epochs=1)
+    cfg["out_dir"] = str(tmp_path / "run")
+    path = tmp_path / "small.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_the_shipped_config_loads():
+    cfg = load_config(ROOT / "configs" / "rllib" / "ppo_isolated.yaml")
+    assert cfg["backend"] == "rllib" and cfg["env_id"] == "berry_env/PickIsolated-v0" and cfg["num_env_runners"] == 2
+
+
+def test_bad_configs_name_what_is_wrong(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("backend: rllib\nalgo: sac\nenv_id: x\nseed: 0\ntotal_timesteps: 10\n")
+    with pytest.raises(ValueError, match="trains 'ppo'"):
+        load_config(path)
+    path.write_text("backend: rllib\nalgo: ppo\nenv_id: x\nseed: 0\ntotal_timesteps: 10\nlr: 1\n")
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['lr'\]"):
+        load_config(path)
+
+
+def test_berry_train_runs_rllib_checkpoints_resumes_and_the_policy_plays(tmp_path):
+    config = _small_config(tmp_path)
+    run = tmp_path / "run"
+    assert berry_train(["--config", str(config), "--total-timesteps", "200", "--no-progress"]) == 0
+    assert (run / "checkpoint").is_dir() and (run / "config.yaml").is_file()
+    assert berry_train(["--config", str(config), "--total-timesteps", "400", "--resume", str(run / "checkpoint"),
+                        "--no-progress"]) == 0
+    rows = list(csv.DictReader((run / "progress.csv").open()))
+    assert [int(r["iteration"]) for r in rows] == [1, 2]  # the resumed run goes on from iteration 1 ...
+    assert [int(r["env_steps"]) for r in rows] == [200, 400]  # ... and from its 200 env steps
+    assert all(float(r["env_steps_per_s"]) > 0 for r in rows)
+    env = gym.make("berry_env/PickIsolated-v0")
+    try:
+        policy = RLlibPolicy(env, run / "checkpoint")
+        obs, _ = env.reset(seed=7)
+        action, _ = policy.predict(obs)
+        assert action.shape == env.action_space.shape and env.action_space.contains(action)
+        again, _ = policy.predict(obs)
+        assert (action == again).all()  # deterministic
+    finally:
+        env.close()
