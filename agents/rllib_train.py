@@ -34,13 +34,9 @@ RLLIB_REQUIRED = {"backend", "algo", "env_id", "seed", "total_timesteps"}
 
 def load_config(path: str | Path) -> dict:
     """Read and check an RLlib training YAML; unknown or missing keys are errors naming them."""
-    cfg = load_yaml(path)
-    unknown = sorted(set(cfg) - RLLIB_KEYS)
-    if unknown:
-        raise ValueError(f"{path}: unknown key(s) {unknown}; valid keys: {sorted(RLLIB_KEYS)}")
-    missing = sorted(RLLIB_REQUIRED - set(cfg))
-    if missing:
-        raise ValueError(f"{path}: missing key(s) {missing}")
+    from agents.train import check_config_keys
+
+    cfg = check_config_keys(load_yaml(path), RLLIB_KEYS, RLLIB_REQUIRED, path)
     if cfg["backend"] != "rllib":
         raise ValueError(f"{path}: backend must be 'rllib' here, got {cfg['backend']!r}")
     if str(cfg["algo"]).lower() != "ppo":

@@ -68,15 +68,20 @@ class WorkerCrashedError(RuntimeError):
         self.dead, self.timestep, self.checkpoint, self.resume_command = dead, timestep, checkpoint, resume_command
 
 
-def load_config(path: str | Path) -> dict:
-    """Read and check a training YAML; unknown keys are an error naming them."""
-    cfg = load_yaml(path)
-    unknown = sorted(set(cfg) - TRAIN_KEYS)
+def check_config_keys(cfg: dict, valid: set, required: set, path: str | Path) -> dict:
+    """``cfg`` (read from ``path``), or ValueError naming its unknown or missing keys."""
+    unknown = sorted(set(cfg) - valid)
     if unknown:
-        raise ValueError(f"{path}: unknown key(s) {unknown}; valid keys: {sorted(TRAIN_KEYS)}")
-    missing = sorted(REQUIRED - set(cfg))
+        raise ValueError(f"{path}: unknown key(s) {unknown}; valid keys: {sorted(valid)}")
+    missing = sorted(required - set(cfg))
     if missing:
         raise ValueError(f"{path}: missing key(s) {missing}")
+    return cfg
+
+
+def load_config(path: str | Path) -> dict:
+    """Read and check a training YAML; unknown keys are an error naming them."""
+    cfg = check_config_keys(load_yaml(path), TRAIN_KEYS, REQUIRED, path)
     cfg.setdefault("env_kwargs", {})
     cfg.setdefault("n_envs", 2)
     cfg.setdefault("vec_env", "subproc")
