@@ -92,6 +92,11 @@ def run_episode(env, policy, seed: int) -> dict:
     }
 
 
+def split_seeds(seeds: list[int], chunks: int) -> list[list[int]]:
+    """``seeds`` in ``chunks`` consecutive runs of near-equal length (the first ones one longer)."""
+    return [[int(s) for s in chunk] for chunk in np.array_split(np.array(seeds), chunks) if chunk.size]
+
+
 def run_chunk(job: EvaluationJob) -> list[dict]:
     """The records of one chunk of an evaluation (a worker process's or a Ray task's share)."""
     env = gym.make(job.env_id, **job.env_kwargs)
@@ -150,7 +155,7 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
         check_policy_name(policy)
 
         def make_jobs(cpus: int) -> list[EvaluationJob]:
-            chunks = ray_eval.split(seeds, ray_eval.chunk_count(len(seeds), cpus))
+            chunks = split_seeds(seeds, ray_eval.chunk_count(len(seeds), cpus))
             return [EvaluationJob(policy, env_id, chunk, env_kwargs, dict(controller_overrides or {}))
                     for chunk in chunks]
 
@@ -166,9 +171,8 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
         finally:
             env.close()
     else:
-        n_chunks = min(len(seeds), workers * 4)
-        jobs = [EvaluationJob(policy, env_id, [int(s) for s in chunk], env_kwargs, dict(controller_overrides or {}))
-                for chunk in np.array_split(np.array(seeds), n_chunks)]
+        jobs = [EvaluationJob(policy, env_id, chunk, env_kwargs, dict(controller_overrides or {}))
+                for chunk in split_seeds(seeds, min(len(seeds), workers * 4))]
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ctx.Pool(workers) as pool:
             for chunk in pool.imap(run_chunk, jobs):

@@ -17,7 +17,7 @@ version: the episodes' bits depend on it, and on the versions of NumPy and PyBul
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 
 MAX_RETRIES = 3
 """How often Ray runs a chunk again after its worker process died (Ray's ``max_retries``)."""
@@ -98,16 +98,4 @@ def chunk_count(episodes: int, cpus: int) -> int:
     return max(1, min(episodes, TASKS_PER_CPU * max(1, cpus)))
 
 
-def split(seeds: Iterable[int], chunks: int) -> list[list[int]]:
-    """``seeds`` in ``chunks`` consecutive runs of near-equal length."""
-    seeds = list(seeds)
-    size, extra = divmod(len(seeds), chunks)
-    out, start = [], 0
-    for k in range(chunks):
-        stop = start + size + (1 if k < extra else 0)
-        out.append(seeds[start:stop])
-        start = stop
-    return [c for c in out if c]
-
-
-__all__ = ["MAX_RETRIES", "TASKS_PER_CPU", "chunk_count", "connected", "import_ray", "run_on_ray", "split"]
+__all__ = ["MAX_RETRIES", "TASKS_PER_CPU", "chunk_count", "connected", "import_ray", "run_on_ray"]

@@ -15,7 +15,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from agents import ray_eval  # noqa: E402
-from agents.evaluation import EvaluationJob, evaluate  # noqa: E402
+from agents.evaluation import EvaluationJob, evaluate, split_seeds  # noqa: E402
 
 ENV = "berry_env/PickIsolated-v0"
 
@@ -63,7 +63,7 @@ def no_ray():
 def test_chunks_cover_every_seed_once():
     seeds = list(range(10, 33))
     for chunks in (1, 4, 8, 23, 40):
-        parts = ray_eval.split(seeds, min(chunks, len(seeds)))
+        parts = split_seeds(seeds, min(chunks, len(seeds)))
         assert [s for p in parts for s in p] == seeds and all(parts)
     assert ray_eval.chunk_count(6, 2) == 6 and ray_eval.chunk_count(100, 2) == 8 and ray_eval.chunk_count(1, 64) == 1
 
@@ -115,7 +115,7 @@ def test_a_head_and_a_worker_node_give_the_records_of_one_process(reference, tmp
         def jobs(cpus):
             assert cpus == 2
             return [EvaluationJob("baseline", ENV, chunk, {}, {})
-                    for chunk in ray_eval.split(range(40, 46), ray_eval.chunk_count(6, cpus))]
+                    for chunk in split_seeds(list(range(40, 46)), ray_eval.chunk_count(6, cpus))]
 
         records, nodes = ray_eval.run_on_ray(jobs, address)
         assert records == reference

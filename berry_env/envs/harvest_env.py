@@ -31,7 +31,6 @@ time spent on targets, without the emptying trips) and ``empty_time_s``.
 from __future__ import annotations
 
 from berry_env.envs.base import BerryEnv
-from berry_env.observation import HARVEST_OBS_SIZE
 from berry_env.tasks.harvest import HarvestTask
 
 
@@ -44,4 +43,4 @@ class HarvestEnv(BerryEnv):
     obs_modes = ("default",)
 
 
-__all__ = ["HARVEST_OBS_SIZE", "HarvestEnv"]
+__all__ = ["HarvestEnv"]
