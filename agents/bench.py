@@ -26,6 +26,8 @@ from agents.registry import check_policy_name
 BENCH_SEED = 2_000_000
 PICK_ENVS = ("berry_env/PickIsolated-v0", "berry_env/PickCluster-v0", "berry_env/PickDense-v0")
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
+CAMERA_BASELINE = "baseline-camera"
+"""The second controller row: the paper's controller re-targeting on the camera stream."""
 ORACLE_ROW = "oracle (privileged)"
 """The bench's name for the oracle's rows: it reads the true poses of the target and its peduncle."""
 
@@ -37,13 +39,16 @@ def shipped_policies(policy_dir: Path = POLICY_DIR) -> list[Path]:
 
 def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str | Path = "results/bench",
         policies: list[str] | None = None, oracle: bool = True, ray: str | None = None) -> list[dict]:
-    """Evaluate the baseline, ``policies`` (SB3 zips; default the shipped ones) and, with
+    """Evaluate the baseline, ``policies`` (default: the controller on the camera stream and the
+    shipped SB3 zips) and, with
     ``oracle``, the privileged oracle on every Pick env, seeds ``seed`` .. ``seed + episodes - 1``;
     write ``bench.md``, ``bench.json`` and ``bench.png`` under ``out`` and return the results.
     A policy may also be any name ``agents.registry`` knows; an unknown one is a ValueError before
     anything runs.  With ``ray`` (a Ray address, ``"auto"`` or ``"local"``) the episodes run as Ray
     tasks on that cluster instead of ``workers`` processes: the same records."""
-    names = ["baseline"] + [str(p) for p in (policies if policies is not None else shipped_policies())]
+    if policies is None:
+        policies = [CAMERA_BASELINE, *shipped_policies()]
+    names = ["baseline"] + [str(p) for p in policies]
     names += ["oracle"] if oracle else []
     for name in names:
         check_policy_name(name)
@@ -176,7 +181,8 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="results/bench")
     parser.add_argument("--policy", action="append", default=None,
-                        help="an SB3 zip to bench (repeatable); default: the shipped agents/policies/*.zip")
+                        help="a policy to bench beside the controller (repeatable): an SB3 zip or a registered name; "
+                             "default: baseline-camera and the shipped agents/policies/*.zip")
     parser.add_argument("--no-oracle", action="store_true",
                         help="leave out the privileged oracle's reference rows")
     parser.add_argument("--check", metavar="BENCH_JSON", default=None,

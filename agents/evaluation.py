@@ -27,13 +27,13 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
-from agents.registry import make_policy
+from agents.registry import make_policy, policy_env_kwargs
 from agents.stats import mcnemar_exact_p, wilson_interval
 from berry_env.fingerprint import run_fingerprinted
 
@@ -63,6 +63,7 @@ class EvaluationJob:
     seeds: list[int]
     env_kwargs: dict
     controller_overrides: dict
+    policy_options: dict = field(default_factory=dict)
 
 
 def run_episode(env, policy, seed: int) -> dict:
@@ -101,7 +102,8 @@ def run_chunk(job: EvaluationJob) -> list[dict]:
     """The records of one chunk of an evaluation (a worker process's or a Ray task's share)."""
     env = gym.make(job.env_id, **job.env_kwargs)
     try:
-        policy = make_policy(job.policy, env, controller_overrides=job.controller_overrides or None)
+        policy = make_policy(job.policy, env, controller_overrides=job.controller_overrides or None,
+                             **job.policy_options)
         return [run_episode(env, policy, s) for s in job.seeds]
     finally:
         env.close()
@@ -135,7 +137,7 @@ def summarise(records: list[dict], env_id: str, policy: str, seed: int) -> dict:
 
 def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: int = 1,
              env_kwargs: dict | None = None, progress: bool = False, controller_overrides: dict | None = None,
-             ray: str | None = None) -> dict:
+             ray: str | None = None, policy_options: dict | None = None) -> dict:
     """Run ``policy`` for ``episodes`` episodes (seeds seed .. seed + episodes - 1) and summarise:
     in this process (``workers=1``), in ``workers`` worker processes, or, with ``ray`` (a Ray
     address, ``"auto"`` or ``"local"``: ``agents.ray_eval``), as Ray tasks over a cluster's CPUs.
@@ -144,7 +146,7 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    env_kwargs = dict(env_kwargs or {})
+    env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}  # what the policy needs, then the caller's
     seeds = list(range(seed, seed + episodes))
     bar = _progress(episodes) if progress else None
     records: list[dict] = []
@@ -156,14 +158,15 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
 
         def make_jobs(cpus: int) -> list[EvaluationJob]:
             chunks = split_seeds(seeds, ray_eval.chunk_count(len(seeds), cpus))
-            return [EvaluationJob(policy, env_id, chunk, env_kwargs, dict(controller_overrides or {}))
+            return [EvaluationJob(policy, env_id, chunk, env_kwargs, dict(controller_overrides or {}),
+                                  dict(policy_options or {}))
                     for chunk in chunks]
 
         records, _ = ray_eval.run_on_ray(make_jobs, ray, on_done=(lambda r: bar.update(len(r))) if bar else None)
     elif workers == 1:
         env = gym.make(env_id, **env_kwargs)
         try:
-            pol = make_policy(policy, env, controller_overrides=controller_overrides or None)
+            pol = make_policy(policy, env, controller_overrides=controller_overrides or None, **(policy_options or {}))
             for s in seeds:
                 records.append(run_episode(env, pol, s))
                 if bar:
@@ -171,7 +174,8 @@ def evaluate(policy: str, env_id: str, episodes: int, seed: int = 0, workers: in
         finally:
             env.close()
     else:
-        jobs = [EvaluationJob(policy, env_id, chunk, env_kwargs, dict(controller_overrides or {}))
+        jobs = [EvaluationJob(policy, env_id, chunk, env_kwargs, dict(controller_overrides or {}),
+                              dict(policy_options or {}))
                 for chunk in split_seeds(seeds, min(len(seeds), workers * 4))]
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         with ctx.Pool(workers) as pool:

@@ -9,9 +9,13 @@ and ``reset(index)``, which the evaluator calls before each episode.  The built-
   (7 actions) the Harvest controller, rebuilt each episode with that episode's container
   capacity (:class:`HarvestBaseline`).  Option ``controller_overrides``: settings of
   ``configs/baseline.yaml``, e.g. ``{"target_x_mm": 4.0}``.
+* ``baseline-camera``: the paper's controller re-targeting its approach on the platform camera's
+  detection stream (``PaperController(camera_stream=True)``), on the env's ``obs_mode="camera"``,
+  which the evaluator sets for it (:func:`policy_env_kwargs`).  Option ``controller_overrides``.
 * ``random``: uniform random actions (:class:`RandomPolicy`).
 * ``oracle``: the privileged scripted reference (``baselines.oracle.OraclePolicy``), which reads
-  the simulator's state.
+  the simulator's state.  Options (SI): ``stem_length``, ``margin``, ``hold_tolerance``,
+  ``cut_tolerance``.
 
 Any other name that ends in ``.zip``, or names a file (``PATH`` or ``PATH.zip``), is a
 stable-baselines3 model: loaded as the algorithm that trained it and run through
@@ -19,6 +23,10 @@ stable-baselines3 model: loaded as the algorithm that trained it and run through
 ``agents.residual.ResidualAgent``).  Option ``backend``: ``portable`` (the same bits on every
 CPU), ``torch`` (the model's own ``predict``) or None (``$BERRY_POLICY_BACKEND``, else
 ``portable``).
+
+A folder holding an RLlib checkpoint (``berry train``'s ``OUT_DIR/checkpoint`` of a ``backend:
+rllib`` config) is that PPO policy (``agents.rllib_train.RLlibPolicy``: the mean action, through
+torch, so its last bits may differ between CPUs); it needs the ``ray`` extra.
 
 A name of the form ``module:attribute`` (Gymnasium's entry-point convention) is the factory
 ``attribute`` of the importable ``module``, e.g. ``berry eval --policy mylab.policies:StayStill``;
@@ -54,7 +62,7 @@ from collections.abc import Callable
 PolicyFactory = Callable[..., object]
 """``factory(env, **options)`` -> an object with SB3's ``predict``."""
 
-BUILTIN_POLICIES = ("baseline", "random", "oracle")
+BUILTIN_POLICIES = ("baseline", "baseline-camera", "random", "oracle")
 """The names that are always there, in the order :func:`policy_names` lists them first."""
 
 MODEL_SUFFIX = ".zip"
@@ -108,11 +116,32 @@ def baseline_policy(env, controller_overrides: dict | None = None):
                            ir_spec=inner.ir_spec, calibration=inner.ir_sensors.calibration)
 
 
-def oracle_policy(env):
-    """The privileged scripted reference, ``baselines.oracle.OraclePolicy``."""
+def camera_baseline_policy(env, controller_overrides: dict | None = None):
+    """The paper's controller re-targeting its approach on the camera stream, for a Pick env with
+    ``obs_mode="camera"``."""
+    from baselines import ControllerConfig, PaperController
+
+    inner = env.unwrapped
+    if getattr(inner, "obs_mode", None) != "camera":
+        raise ValueError(f"policy 'baseline-camera' needs a Pick env with obs_mode='camera', got "
+                         f"obs_mode={getattr(inner, 'obs_mode', None)!r}")
+    return PaperController(ControllerConfig.load(**(controller_overrides or {})), geometry=inner.geometry,
+                           ir_spec=inner.ir_spec, calibration=inner.ir_sensors.calibration, camera_stream=True)
+
+
+camera_baseline_policy.env_kwargs = {"obs_mode": "camera"}
+
+
+def oracle_policy(env, stem_length: float | None = None, margin: float | None = None,
+                  hold_tolerance: float | None = None, cut_tolerance: float | None = None):
+    """The privileged scripted reference, ``baselines.oracle.OraclePolicy``; options (SI units)
+    given as None keep its defaults."""
     from baselines.oracle import OraclePolicy
 
-    return OraclePolicy(env)
+    options = {k: v for k, v in (("stem_length", stem_length), ("margin", margin),
+                                 ("hold_tolerance", hold_tolerance), ("cut_tolerance", cut_tolerance))
+               if v is not None}
+    return OraclePolicy(env, **options)
 
 
 def sb3_policy(env, path: str, backend: str | None = None):
@@ -124,6 +153,10 @@ def sb3_policy(env, path: str, backend: str | None = None):
 
     model = load_sb3_model(path)
     meta = model_config(path)
+    if meta.get("history"):  # a student of berry distill: it acts on its last observations
+        from agents.distill import HistoryPolicy
+
+        return HistoryPolicy(inference_policy(model, backend), int(meta["history"]))
     if meta.get("residual"):
         from agents.residual import ResidualAgent
 
@@ -133,6 +166,7 @@ def sb3_policy(env, path: str, backend: str | None = None):
 
 _FACTORIES: dict[str, PolicyFactory] = {
     "baseline": baseline_policy,
+    "baseline-camera": camera_baseline_policy,
     "random": RandomPolicy,
     "oracle": oracle_policy,
 }
@@ -188,6 +222,11 @@ def _check_options(name: str, factory: PolicyFactory, options: dict, skip: int =
         raise ValueError(f"policy {name!r} takes no option(s) {unknown}; its options: {accepted or 'none'}")
 
 
+def is_rllib_checkpoint(name: str) -> bool:
+    """Whether ``name`` is a folder holding an RLlib checkpoint (its ``learner_group``)."""
+    return os.path.isdir(os.path.join(name, "learner_group"))
+
+
 def is_entry_point(name: str) -> bool:
     """Whether ``name``, not being a registered policy or a model file, has the form
     ``module:attribute``."""
@@ -219,7 +258,7 @@ def check_policy_name(name: str) -> None:
     (TypeError if it is not a string); builds nothing."""
     if not isinstance(name, str):
         raise TypeError(f"a policy is named by a string, got {name!r}; {_choices()}")
-    if name in _FACTORIES:
+    if name in _FACTORIES or is_rllib_checkpoint(name):
         return
     if is_entry_point(name):
         load_entry_point(name)
@@ -228,6 +267,24 @@ def check_policy_name(name: str) -> None:
         raise ValueError(f"unknown policy {name!r}: {_choices()}")
     if not (os.path.exists(name) or os.path.exists(name + MODEL_SUFFIX)):
         raise ValueError(f"unknown policy {name!r}: no such model file; {_choices()}")
+
+
+def policy_env_kwargs(name: str) -> dict:
+    """The env kwargs policy ``name`` needs (the evaluator builds its envs with them, under any
+    the caller gives): a factory's ``env_kwargs`` attribute (``baseline-camera``: ``obs_mode``
+    ``"camera"``), an SB3 model's saved ``obs_mode`` (its ``config.yaml``'s ``env_kwargs``), else none."""
+    check_policy_name(name)
+    factory = _FACTORIES.get(name)
+    if factory is None and is_entry_point(name):
+        factory = load_entry_point(name)
+    if factory is not None:
+        return dict(getattr(factory, "env_kwargs", None) or {})
+    if is_rllib_checkpoint(name):
+        return {}
+    from agents.algorithms import model_config
+
+    saved = (model_config(name).get("env_kwargs") or {})
+    return {"obs_mode": saved["obs_mode"]} if "obs_mode" in saved else {}
 
 
 def make_policy(name: str, env, **options):
@@ -244,5 +301,10 @@ def make_policy(name: str, env, **options):
     if factory is not None:
         _check_options(name, factory, options)
         return factory(env, **options)
+    if is_rllib_checkpoint(name):
+        from agents.rllib_train import RLlibPolicy
+
+        _check_options(name, RLlibPolicy, options, skip=2)
+        return RLlibPolicy(env, name, **options)
     _check_options(name, sb3_policy, options, skip=2)
     return sb3_policy(env, name, **options)

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.config import load_yaml
 
 RLLIB_KEYS = {"backend", "algo", "env_id", "env_kwargs", "seed", "num_env_runners", "total_timesteps",
@@ -113,7 +114,9 @@ def train(cfg: dict, resume: str | Path | None = None, log=print) -> Path:
                     result = algo.train()
                     steps = _lifetime_steps(algo, result)
                     runners = result.get("env_runners", {})
-                    rate = (steps - before) / max(time.perf_counter() - t0, 1e-9)
+                    # this iteration's own count: a restored run's lifetime count appears only after its first iteration
+                    sampled = runners.get("num_env_steps_sampled") or (steps - before)
+                    rate = sampled / max(time.perf_counter() - t0, 1e-9)
                     row = [result["training_iteration"], steps, runners.get("episode_return_mean"),
                            runners.get("episode_len_mean"), round(rate, 1)]
                     writer.writerow(row)
@@ -139,9 +142,12 @@ def _lifetime_steps(algo, result: dict | None = None) -> int:
 
 class RLlibPolicy:
     """The policy of an RLlib PPO checkpoint (``train``'s ``out_dir/checkpoint``) with SB3's
-    ``predict``: the action distribution's mean (deterministic), clipped to the action space."""
+    ``predict``: the action distribution's mean (deterministic), clipped to the action space; with
+    ``sample=True``, an action drawn from the distribution (the diagonal Gaussian RLlib trains and,
+    by default, evaluates with) from a generator seeded per episode by ``seed`` (SB3's
+    ``deterministic`` flag is then not heeded)."""
 
-    def __init__(self, env, checkpoint: str | Path) -> None:
+    def __init__(self, env, checkpoint: str | Path, sample: bool = False) -> None:
         import torch
         from ray.rllib.core import DEFAULT_MODULE_ID
         from ray.rllib.core.rl_module.rl_module import RLModule
@@ -151,13 +157,22 @@ class RLlibPolicy:
         self.torch = torch
         self.low, self.high = env.action_space.low, env.action_space.high
         self.size = int(np.prod(env.action_space.shape))
+        self.sample = bool(sample)
+        self.rng = np.random.default_rng(0)
+
+    def seed(self, seed: int) -> None:
+        """Seed the draws of ``sample=True`` (the evaluator calls this before each episode)."""
+        self.rng = np.random.default_rng(seed)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = self.torch.as_tensor(np.asarray(observation, dtype=np.float32)[None])
         with self.torch.no_grad():
             out = self.module.forward_inference({"obs": obs})
-        mean = out["action_dist_inputs"][0, : self.size].numpy()
-        return np.clip(mean, self.low, self.high).astype(np.float32), state
+        inputs = out["action_dist_inputs"][0].numpy().astype(np.float64)
+        action = inputs[: self.size]
+        if self.sample:  # [mean, log std]: RLlib's diagonal Gaussian
+            action = action + pm.exp(inputs[self.size : 2 * self.size]) * self.rng.normal(size=self.size)
+        return np.clip(action, self.low, self.high).astype(np.float32), state
 
 
 def main(argv=None) -> int:
@@ -168,11 +183,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="override the config's out_dir")
     parser.add_argument("--no-progress", action="store_true", help="no line per iteration")
     args = parser.parse_args(argv)
-    cfg = load_config(args.config)
-    if args.total_timesteps is not None:
-        cfg["total_timesteps"] = args.total_timesteps
-    if args.out is not None:
-        cfg["out_dir"] = args.out
+    from agents.train import with_overrides
+
+    cfg = with_overrides(load_config(args.config), total_timesteps=args.total_timesteps, out_dir=args.out)
     checkpoint = train(cfg, args.resume, log=(lambda *_: None) if args.no_progress else print)
     print(f"trained RLlib PPO on {cfg['env_id']}: {checkpoint}")
     return 0

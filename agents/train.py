@@ -79,6 +79,12 @@ def check_config_keys(cfg: dict, valid: set, required: set, path: str | Path) ->
     return cfg
 
 
+def with_overrides(cfg: dict, **values) -> dict:
+    """``cfg`` with the command line's overrides set (the keys given a value other than None)."""
+    cfg.update({key: value for key, value in values.items() if value is not None})
+    return cfg
+
+
 def load_config(path: str | Path) -> dict:
     """Read and check a training YAML; unknown keys are an error naming them."""
     cfg = check_config_keys(load_yaml(path), TRAIN_KEYS, REQUIRED, path)
@@ -363,11 +369,7 @@ def main(argv=None) -> int:
         from agents.rllib_train import main as rllib_main
 
         return rllib_main(argv)
-    cfg = load_config(args.config)
-    if args.total_timesteps is not None:
-        cfg["total_timesteps"] = args.total_timesteps
-    if args.out is not None:
-        cfg["out_dir"] = args.out
+    cfg = with_overrides(load_config(args.config), total_timesteps=args.total_timesteps, out_dir=args.out)
     try:
         out = train(cfg, args.resume, progress_bar=not args.no_progress, config_path=args.config)
     except (WorkerCrashedError, WorkerEnvBuildError) as exc:

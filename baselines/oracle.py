@@ -31,7 +31,9 @@ _GAIN = 5.0
 (full speed until 5 mm off, the oracle before) the fingers rose into the cluster at full speed,
 tore peduncles and set berries swinging; 5 /s gave 73 damage-free picks of 100 against 68 (PickDense,
 seeds 4,000,000+, with the margin and aim of ``DEFAULT_MARGIN``'s runs)."""
-_TOLERANCE = mm(1.5)  # [m] the paper's alignment threshold, used here in 3-D
+_TOLERANCE = mm(1.5)
+"""[m] the paper's alignment threshold, used here in 3-D: the fingers close and the cut comes
+within it (the ``cut_tolerance`` option)."""
 _SETTLED_SPEED = 0.01  # [m/s] the mount counts as at rest below this speed (ours)
 _CLOSED = 0.01  # [rad] the servo counts as closed below this angle (ours: 0.6 deg, a servo step)
 DEFAULT_MARGIN = mm(2.0)
@@ -45,7 +47,9 @@ opening there instead of at the start, 40-60 mm below, the fingers part the clus
 target instead of sweeping its neighbours up: 85 damage-free picks of 100 against 74 without the
 closed rise (PickDense, seeds 4,000,000+, the oracle before ``RISE_LATERAL`` and ``LIFT_BACKOFF``; gaps of 2,
 10 and 20 mm gave 73, 74 and 77)."""
-_AT_HOLD = mm(3.0)  # [m] the closed tips count as at their stop within this distance (ours)
+_AT_HOLD = mm(3.0)
+"""[m] the closed tips count as at their stop within this distance, and the fingers open (ours;
+the ``hold_tolerance`` option)."""
 RISE_LATERAL = mm(5.0)
 """[m] the mount rises only while its sideways error to the aim is below this; beyond it, it holds its
 height and moves sideways.  Ours: rising at full speed with the berry off to one side pushed it
@@ -66,10 +70,13 @@ _BACKOFF_SPEED = 0.5  # [-] the descent while backing off, as a fraction of the 
 class OraclePolicy:
     """Scripted picking with privileged state; ``env`` is the (wrapped) env it acts in."""
 
-    def __init__(self, env, stem_length: float = mm(10.0), margin: float = DEFAULT_MARGIN) -> None:
+    def __init__(self, env, stem_length: float = mm(10.0), margin: float = DEFAULT_MARGIN,
+                 hold_tolerance: float = _AT_HOLD, cut_tolerance: float = _TOLERANCE) -> None:
         self.env = env
         self.stem_length = stem_length
         self.margin = margin
+        self.hold_tolerance = hold_tolerance
+        self.cut_tolerance = cut_tolerance
         self._opened = False
         self._backing = False
         self._closing = False
@@ -105,7 +112,7 @@ class OraclePolicy:
             stop = np.array([aim[0], aim[1], calyx[2] - spec.shape.length - TIP_GAP - g.closed_tip_height])
             err = stop - w.mount_position()
             action[:3] = self._velocity_command(err)
-            there = pm.norm(err) < _AT_HOLD
+            there = pm.norm(err) < self.hold_tolerance
             action[3] = servo if there else -1.0
             action[4] = -1.0
             self._opened = there and w.servo_angle > phi_open - _CLOSED
@@ -119,7 +126,7 @@ class OraclePolicy:
                 action[:3] = (0.0, 0.0, -_BACKOFF_SPEED)
                 action[3], action[4] = servo, -1.0
                 return action, state
-        aligned = pm.norm(err) < _TOLERANCE and pm.norm(w.mount_velocity) < _SETTLED_SPEED
+        aligned = pm.norm(err) < self.cut_tolerance and pm.norm(w.mount_velocity) < _SETTLED_SPEED
         self._closing = self._closing or aligned
         action[3] = -1.0 if self._closing else servo
         action[4] = 1.0 if (self._closing and aligned and w.servo_angle < _CLOSED) else -1.0

@@ -10,6 +10,13 @@ It reads only the default observation (what the device and its camera give:
 IR counts, servo angle, displacement from the detection, detected diameter,
 mount velocity), never privileged state.  IR counts become distances through
 the device's calibration (``IRCalibration``, Fig. 5b), as on the real gripper.
+With ``camera_stream=True`` it reads an ``obs_mode="camera"`` observation and re-targets its
+approach on the platform camera's detection stream: while it moves below the berry and searches
+upward, it centres on a fused estimate of the target's position instead of the first look: the
+weighted mean of the detections so far, each weighted by (1 - its hidden fraction) ^
+``camera_weight_power``, the older ones' weights cut by ``camera_forgetting`` at each new one
+(the alignment, the stem move and the cut are the paper's, on the IR sensors and the first look).
+
 It follows stable-baselines3's ``predict`` interface, so one evaluator runs it
 exactly as it runs a trained agent; it is stateful per env (the phase), reset
 by ``episode_start``.
@@ -26,7 +33,7 @@ import numpy as np
 
 from berry_env import portable_math as pm
 from berry_env.config import config_dir, load_yaml, require_finite_numbers
-from berry_env.observation import STATE, decode_observation
+from berry_env.observation import CAMERA, STATE, decode_camera, decode_observation
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import finger_angle, servo_angle_for_opening
 from berry_env.perception.ir_sensor import IRCalibration, IRSensorSpec
@@ -67,6 +74,8 @@ class ControllerConfig:
     stem_length_mm: float
     z_gain_per_s: float
     z_tolerance_mm: float
+    camera_weight_power: float
+    camera_forgetting: float
 
     @classmethod
     def load(cls, path: str | Path = CONFIG_PATH, **overrides) -> ControllerConfig:
@@ -111,6 +120,9 @@ class _EnvState:
     time_in_phase: float = 0.0
     target_z: float = 0.0
     last_section: tuple | None = None
+    aim_sum: np.ndarray | None = None  # [m] weighted sum of (detection - first look), camera stream
+    aim_weight: float = 0.0
+    last_age: float = -1.0  # [s] the camera detection's age at the previous step
     log: list = field(default_factory=list)
 
 
@@ -123,8 +135,10 @@ class PaperController:
         geometry: GripperGeometry = DEFAULT_GEOMETRY,
         ir_spec: IRSensorSpec | None = None,
         calibration: IRCalibration | None = None,
+        camera_stream: bool = False,
     ) -> None:
         self.config = config or ControllerConfig.load()
+        self.camera_stream = bool(camera_stream)
         self.geometry = geometry
         self.ir_spec = ir_spec or IRSensorSpec()
         self.calibration = calibration or IRCalibration.device(self.ir_spec)
@@ -137,6 +151,9 @@ class PaperController:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Actions for a single observation (13,) or a batch (n, 13); returns (actions, state)."""
         obs = np.asarray(observation, dtype=np.float64)
+        if self.camera_stream and obs.shape[-1] < CAMERA.stop:
+            raise ValueError(f"PaperController(camera_stream=True) needs obs_mode='camera' observations "
+                             f"({CAMERA.stop} values), got shape {obs.shape}")
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         n = batch.shape[0]
@@ -182,6 +199,8 @@ class PaperController:
         c, g, st = self.config, self.geometry, self._states[i]
         o = decode_observation(obs, self.ir_spec, g)
         disp = o["displacement"]
+        # where to centre while approaching and searching: the first look, or the stream's fused estimate
+        aim = self._fused_aim(st, obs, disp) if self.camera_stream else disp
         d_max = float(np.clip(o["detected_diameter"], mm(10), mm(60)))
         opening = min(d_max / 2.0 + mm(c.opening_margin_mm), g.max_opening_radius)
         servo_target = float(servo_angle_for_opening(opening, g))
@@ -190,12 +209,12 @@ class PaperController:
         cut = False
         st.time_in_phase += self.dt
         if st.phase == Phase.APPROACH:
-            v[:2] = np.clip(-disp[:2] * 4.0, -self.action_scale, self.action_scale)
+            v[:2] = np.clip(-aim[:2] * 4.0, -self.action_scale, self.action_scale)
             servo_ready = abs(o["servo_angle"] - servo_target) < math.radians(1.0)
-            if servo_ready and pm.hypot(float(disp[0]), float(disp[1])) < mm(c.centre_tolerance_mm):
+            if servo_ready and pm.hypot(float(aim[0]), float(aim[1])) < mm(c.centre_tolerance_mm):
                 self._enter(st, Phase.SEARCH)
         elif st.phase == Phase.SEARCH:
-            v[:2] = np.clip(-disp[:2] * 4.0, -self.action_scale, self.action_scale)
+            v[:2] = np.clip(-aim[:2] * 4.0, -self.action_scale, self.action_scale)
             v[2] = c.search_speed_m_s
             est, dist, theta = self.sense(obs)
             if est.valid and est.diameter >= c.swallow_fraction * d_max:
@@ -230,6 +249,25 @@ class PaperController:
         action[3] = servo_cmd
         action[4] = 1.0 if cut else -1.0
         return action
+
+    def _fused_aim(self, st: _EnvState, obs: np.ndarray, disp: np.ndarray) -> np.ndarray:
+        """[m] gripper origin minus the fused estimate of the target's shoulder centre: the first
+        look moved by the weighted mean of the detections' offsets from it (taking in the
+        observation's detection when it is new: its age fell)."""
+        c = self.config
+        cam = decode_camera(obs)
+        if st.aim_sum is None or cam["age"] < st.last_age:
+            offset = disp - cam["displacement"]  # [m] that detection's centre - the first look's
+            weight = (1.0 - cam["hidden"]) ** c.camera_weight_power
+            if st.aim_sum is None:
+                st.aim_sum = np.zeros(3)
+            keep = 1.0 - c.camera_forgetting
+            st.aim_sum = st.aim_sum * keep + weight * offset
+            st.aim_weight = st.aim_weight * keep + weight
+        st.last_age = cam["age"]
+        if st.aim_weight <= 0.0:
+            return disp
+        return disp - st.aim_sum / st.aim_weight
 
     def _start_stem(self, st: _EnvState, disp: np.ndarray, d_max: float) -> None:
         """Eq. 11-13: the z move that leaves ``stem_length_mm`` of stem."""

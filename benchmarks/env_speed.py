@@ -4,6 +4,9 @@ stability of the berries under random actions.
 
     python benchmarks/env_speed.py [--env ID ...] [--steps 3000] [--resets 50] [--rounds 3] [--json out.json]
 
+PickDense-v0 (when measured) is measured in its default observation mode and with the camera
+stream (``obs_mode="camera"``), which re-detects the target every second step.
+
 Every env gets the same kind of load: uniformly random actions from a seeded
 action space, reset when an episode ends (resets counted in the step time, as
 a training loop sees them).  A berry_env action whose cut command is above 0.5
@@ -46,8 +49,9 @@ most 0.1 m/s and a finger tip at most ~2.5 m/s, so a faster berry means the solv
 has injected energy."""
 
 
-def measure(env_id: str, steps: int, resets: int, seed: int = 0, berry: bool = True, cut: bool = True) -> dict:
-    env = gym.make(env_id)
+def measure(env_id: str, steps: int, resets: int, seed: int = 0, berry: bool = True, cut: bool = True,
+            env_kwargs: dict | None = None) -> dict:
+    env = gym.make(env_id, **(env_kwargs or {}))
     env.reset(seed=seed)
     env.action_space.seed(seed)
     t0 = time.perf_counter()
@@ -77,7 +81,8 @@ def measure(env_id: str, steps: int, resets: int, seed: int = 0, berry: bool = T
             env.reset()
     elapsed = time.perf_counter() - t0 - probe_time
     env.close()
-    row = {"env_id": env_id, "actions": "random" if cut else "random, no cut", "steps_per_s": steps / elapsed,
+    label = env_id + "".join(f" {k}={v}" for k, v in (env_kwargs or {}).items())
+    row = {"env_id": label, "actions": "random" if cut else "random, no cut", "steps_per_s": steps / elapsed,
            "reset_ms": reset_ms, "episodes": episodes}
     if berry:
         row["fastest_hanging_berry_m_s"] = fastest
@@ -191,15 +196,17 @@ def main() -> None:
     except ImportError:
         has_panda = False
         print("panda-gym not installed: no reference row (pip install panda-gym)")
-    configs = [(env_id, cut) for env_id in args.env for cut in (True, False)]
+    configs = [(env_id, {}, cut) for env_id in args.env for cut in (True, False)]
+    if "berry_env/PickDense-v0" in args.env:
+        configs += [("berry_env/PickDense-v0", {"obs_mode": "camera"}, cut) for cut in (True, False)]
     runs = {k: [] for k in range(len(configs))}
     panda_runs, panda_for = [], {k: [] for k in range(len(configs))}
     for r in range(args.rounds):
         seed = 1000 * r  # each round its own episodes: a row's figure is not one seed's 10 episodes
-        for k, (env_id, cut) in enumerate(configs):
+        for k, (env_id, kwargs, cut) in enumerate(configs):
             if has_panda:  # Panda again right before each berry row: the two figures are of the same minute
                 panda_runs.append(measure("PandaPickAndPlace-v3", args.steps, args.resets, seed=seed, berry=False))
-            runs[k].append(measure(env_id, args.steps, args.resets, seed=seed, cut=cut))
+            runs[k].append(measure(env_id, args.steps, args.resets, seed=seed, cut=cut, env_kwargs=kwargs))
             if has_panda:
                 panda_for[k].append(panda_runs[-1])
     rows = []

@@ -145,7 +145,9 @@ def _record(args: argparse.Namespace) -> int:
         raise SystemExit("berry record needs imageio: pip install 'berry_env[render]'") from exc
     if not args.out.lower().endswith((".gif", ".mp4")):
         raise SystemExit(f"--out must end in .gif or .mp4, got {args.out!r}")
-    env = gym.make(args.env, render_mode="rgb_array")
+    from agents.registry import policy_env_kwargs
+
+    env = gym.make(args.env, render_mode="rgb_array", **policy_env_kwargs(args.policy))
     env.action_space.seed(args.seed)
     policy = _make_policy(args.policy, env)
     obs, _ = env.reset(seed=args.seed)
@@ -176,8 +178,9 @@ def _eval(args: argparse.Namespace) -> int:
     from agents.evaluation import evaluate, markdown_table, write_json
 
     env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
+    options = json.loads(args.policy_options) if args.policy_options else {}
     result = evaluate(args.policy, args.env, args.episodes, args.seed, args.workers, env_kwargs, progress=True,
-                      ray=args.ray)
+                      ray=args.ray, policy_options=options)
     print(markdown_table([result]))
     if args.json:
         write_json(result, args.json)
@@ -216,6 +219,18 @@ def _train(args: argparse.Namespace) -> int:
     return train_main(argv)
 
 
+def _distill(args: argparse.Namespace) -> int:
+    from agents.distill import main as distill_main
+
+    argv = ["--config", args.config]
+    for flag, value in (("--resume", args.resume), ("--rounds", args.rounds), ("--out", args.out)):
+        if value is not None:
+            argv += [flag, str(value)]
+    if args.no_progress:
+        argv += ["--no-progress"]
+    return distill_main(argv)
+
+
 def _paper(args: argparse.Namespace) -> int:
     """Reproduce the paper's experiments and write the report."""
     from pathlib import Path
@@ -251,7 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--out", default="episode.gif")
     rec.set_defaults(func=_record)
     ev = sub.add_parser("eval", help="evaluate a policy (baseline, random, oracle or an SB3 zip) over seeded episodes")
-    ev.add_argument("--policy", required=True, help="baseline | random | oracle | PATH to an SB3 model zip")
+    ev.add_argument("--policy", required=True,
+                    help="baseline | baseline-camera | random | oracle | PATH to an SB3 model zip | an RLlib checkpoint "
+                         "folder | module:factory")
     ev.add_argument("--env", default="berry_env/PickDense-v0")
     ev.add_argument("--episodes", type=int, default=50)
     ev.add_argument("--seed", type=int, default=0, help="episode k runs with seed SEED + k")
@@ -259,6 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS", help=RAY_HELP)
     ev.add_argument("--json", default=None, help="write the metrics (and every episode) to this JSON file")
     ev.add_argument("--env-kwargs", default=None, help='JSON dict of gym.make kwargs, e.g. \'{"neighbours": [8, 9]}\'')
+    ev.add_argument("--policy-options", default=None,
+                    help='JSON dict of the policy\'s options, e.g. \'{"sample": true}\' for an RLlib checkpoint')
     ev.set_defaults(func=_eval)
     from agents.bench import BENCH_SEED
 
@@ -280,6 +299,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", default=None)
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
+    di = sub.add_parser("distill", help="distil a privileged teacher into a student by DAgger (configs/distill/*.yaml)")
+    di.add_argument("--config", required=True)
+    di.add_argument("--resume", default=None, metavar="RUN_DIR")
+    di.add_argument("--rounds", type=int, default=None)
+    di.add_argument("--out", default=None)
+    di.add_argument("--no-progress", action="store_true")
+    di.set_defaults(func=_distill)
     pap = sub.add_parser("paper", help="reproduce the paper's experiments: report.md, PNG figures, paper.json")
     pap.add_argument("--out", default="results/paper")
     pap.add_argument("--episodes", type=int, default=50, help="episodes per statistical experiment")

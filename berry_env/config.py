@@ -72,6 +72,10 @@ SENSOR_SCHEMA: dict[str, str] = {
     "falloff_exponent": "positive",
     "adc_full_scale": "int",
     "calibration": "choice:" + ",".join(CALIBRATIONS),
+    "camera_rate_hz": "positive",
+    "camera_latency_s": "number",
+    "camera_correlation_time_s": "positive",
+    "camera_max_hidden": "fraction",
 }
 
 # key -> (low, high, why): every value (both ends of a range) must lie in [low, high]; a low
@@ -107,6 +111,8 @@ SCENE_LIMITS: dict[str, tuple] = {
 SENSOR_LIMITS: dict[str, tuple] = {
     "falloff_exponent": ((2,), 20, "the IR distance curve has a peak only for an exponent > 2"),
     "adc_full_scale": (1, 2**24, "an ADC's largest count"),
+    "camera_rate_hz": ((0,), 20, "an image at most every 50 ms control period"),
+    "camera_latency_s": (0, 15, "a report delay inside a Pick episode"),
 }
 
 MAX_ROW_LENGTH_MM = 800.0

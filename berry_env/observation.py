@@ -22,6 +22,12 @@ the 3 nearest other berries' shoulder centres - gripper origin / 0.35 m, 0 where
 ``target_hangs``, ``target_in_ring``, ``target_damaged`` (0/1) and ``ring_crowd`` (other berries
 inside the ring / 10).
 
+``CAMERA`` (appended by ``obs_mode="camera"``, 6 values: the platform camera's detection stream,
+``berry_env.perception.camera_stream``): ``camera_displacement`` (3, gripper origin - the latest
+detected shoulder centre, world frame / 0.35 m, clipped to [-1, 1]), ``camera_diameter`` (its
+detected shoulder diameter / 60 mm), ``camera_hidden`` (the hidden fraction of the target in its
+image) and ``camera_age`` (time since its image was taken / 1 s, saturating at 1).
+
 ``HARVEST`` (appended by Harvest-v0): ``container_fill`` (berries / capacity, up to 2) and
 ``targets_left`` (fraction of the targets still to pick).
 """
@@ -40,6 +46,9 @@ DIAMETER_SCALE = 0.060
 """[m] scale of the observation's diameters."""
 BEAM_SCALE = 0.060
 """[m] scale of the privileged observation's beam distances (the IR beam's cast length)."""
+CAMERA_AGE_SCALE = 1.0
+"""[s] scale of the camera stream's detection age (the observation saturates at 1 s: an older
+detection of a berry the gripper is pushing says little)."""
 CROWD_SCALE = 10.0
 """[-] scale of the privileged observation's count of other berries inside the ring."""
 
@@ -67,12 +76,16 @@ STATE = Layout((("ir_counts", 3), ("servo_angle", 1), ("displacement", 3), ("det
                 ("mount_velocity", 3), ("cut_done", 1), ("elapsed", 1)))
 PRIVILEGED = Layout((("target_offset", 3), ("target_diameter", 1), ("beam_distances", 3), ("neighbours", 9),
                      ("target_hangs", 1), ("target_in_ring", 1), ("target_damaged", 1), ("ring_crowd", 1)))
+CAMERA = Layout((("camera_displacement", 3), ("camera_diameter", 1), ("camera_hidden", 1), ("camera_age", 1)),
+                start=STATE.size, low=(-1.0, -1.0, -1.0, 0.0, 0.0, 0.0), high=(1.0, 1.0, 1.0, 1.0, 1.0, 1.0))
 HARVEST = Layout((("container_fill", 1), ("targets_left", 1)), start=STATE.size, low=(0.0, 0.0), high=(2.0, 1.0))
 
 DEFAULT_OBS_SIZE = STATE.size
 """[-] length of the default observation vector (13)."""
 PRIVILEGED_EXTRA = PRIVILEGED.size
 """[-] values ``obs_mode="privileged"`` appends (20)."""
+CAMERA_OBS_SIZE = CAMERA.stop
+"""[-] length of ``obs_mode="camera"``'s observation vector (19)."""
 HARVEST_OBS_SIZE = HARVEST.stop
 """[-] length of Harvest-v0's observation vector (15)."""
 
@@ -121,6 +134,31 @@ def encode_privileged(out: np.ndarray, target_offset, target_diameter: float, be
     return out
 
 
+def encode_camera(out: np.ndarray, displacement, diameter: float, hidden: float, age_s: float) -> np.ndarray:
+    """Write the camera stream's values into the float64 array ``out`` (SI in: m, m, -, s), clipped
+    to their bounds, and return it."""
+    out[0:3] = displacement / DISPLACEMENT_SCALE
+    out[3] = diameter / DIAMETER_SCALE
+    out[4] = hidden
+    out[5] = age_s / CAMERA_AGE_SCALE
+    return np.minimum(np.maximum(out, CAMERA.low), CAMERA.high, out=out)
+
+
+def decode_camera(obs) -> dict:
+    """The camera stream's values of an ``obs_mode="camera"`` observation in SI units:
+    ``displacement`` (3, [m]: gripper origin minus the latest detected shoulder centre),
+    ``diameter`` [m], ``hidden`` [-] and ``age`` [s] (both saturate at their bounds)."""
+    o = np.asarray(obs, dtype=np.float64)
+    if o.shape[-1] < CAMERA.stop:
+        raise ValueError(f"an obs_mode='camera' observation has {CAMERA.stop} values, got shape {o.shape}")
+    return {
+        "displacement": o[CAMERA["camera_displacement"]] * DISPLACEMENT_SCALE,
+        "diameter": float(o[CAMERA["camera_diameter"]][0]) * DIAMETER_SCALE,
+        "hidden": float(o[CAMERA["camera_hidden"]][0]),
+        "age": float(o[CAMERA["camera_age"]][0]) * CAMERA_AGE_SCALE,
+    }
+
+
 def decode_observation(obs, ir_spec: IRSensorSpec | None = None, geometry: GripperGeometry = DEFAULT_GEOMETRY) -> dict:
     """The default observation (the first 13 values of any mode's vector) in SI units, as a
     controller reads it: ``ir_counts`` (3, ADC counts), ``servo_angle`` [rad], ``displacement``
@@ -140,6 +178,7 @@ def decode_observation(obs, ir_spec: IRSensorSpec | None = None, geometry: Gripp
     }
 
 
-__all__ = ["BEAM_SCALE", "CROWD_SCALE", "DEFAULT_OBS_SIZE", "DIAMETER_SCALE", "DISPLACEMENT_SCALE", "HARVEST",
-           "HARVEST_OBS_SIZE", "Layout", "PRIVILEGED", "PRIVILEGED_EXTRA", "STATE", "decode_observation",
-           "encode_privileged", "encode_state", "state_bounds"]
+__all__ = ["BEAM_SCALE", "CAMERA", "CAMERA_AGE_SCALE", "CAMERA_OBS_SIZE", "CROWD_SCALE", "DEFAULT_OBS_SIZE",
+           "DIAMETER_SCALE", "DISPLACEMENT_SCALE", "HARVEST", "HARVEST_OBS_SIZE", "Layout", "PRIVILEGED",
+           "PRIVILEGED_EXTRA", "STATE", "decode_camera", "decode_observation", "encode_camera", "encode_privileged",
+           "encode_state", "state_bounds"]

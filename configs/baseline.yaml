@@ -14,3 +14,7 @@ align_timeout_s: 5.0          # cut anyway after this long aligning
 stem_length_mm: 10.0          # l_stem of Eq. 13 (paper's stem length experiment: 10 mm)
 z_gain_per_s: 4.0             # P gain of the offset_z move
 z_tolerance_mm: 0.5
+# the controller on the camera stream (policy baseline-camera, obs_mode="camera"): it centres on a
+# fused estimate of the target's detections; a detection's weight is (1 - its hidden fraction)^power
+camera_weight_power: 2.0
+camera_forgetting: 0.0        # share of the older detections' weight dropped at each new one: 0 = all alike, 1 = the latest only

@@ -30,7 +30,7 @@ def test_builtin_names_and_what_they_build(pick_env):
     from baselines import PaperController
     from baselines.oracle import OraclePolicy
 
-    assert policy_names()[:3] == BUILTIN_POLICIES == ("baseline", "random", "oracle")
+    assert policy_names()[:4] == BUILTIN_POLICIES == ("baseline", "baseline-camera", "random", "oracle")
     assert isinstance(make_policy("baseline", pick_env), PaperController)
     assert isinstance(make_policy("random", pick_env), RandomPolicy)
     assert isinstance(make_policy("oracle", pick_env), OraclePolicy)
@@ -44,6 +44,29 @@ def test_builtin_names_and_what_they_build(pick_env):
         harvest.close()
 
 
+def test_the_camera_controller_names_the_observation_it_needs(pick_env):
+    from baselines import PaperController
+
+    assert registry.policy_env_kwargs("baseline-camera") == {"obs_mode": "camera"}
+    assert registry.policy_env_kwargs("baseline") == {}
+    with pytest.raises(ValueError, match="obs_mode='camera'"):
+        make_policy("baseline-camera", pick_env)
+    env = gym.make("berry_env/PickIsolated-v0", obs_mode="camera")
+    try:
+        ctl = make_policy("baseline-camera", env, controller_overrides={"camera_forgetting": 1.0})
+        assert isinstance(ctl, PaperController) and ctl.camera_stream and ctl.config.camera_forgetting == 1.0
+        obs, _ = env.reset(seed=0)
+        with pytest.raises(ValueError, match="obs_mode='camera' observations"):
+            ctl.predict(obs[:13])
+    finally:
+        env.close()
+    # the evaluator builds the env the policy needs: the controller picks an isolated berry on the stream
+    from agents.evaluation import evaluate
+
+    result = evaluate("baseline-camera", "berry_env/PickIsolated-v0", 3, seed=10)
+    assert result["damage_free_success_rate"] == 1.0
+
+
 def test_the_evaluator_and_the_command_use_the_registry(pick_env, clean_registry):
     import agents.evaluation
     from berry_cli import cli
@@ -54,7 +77,7 @@ def test_the_evaluator_and_the_command_use_the_registry(pick_env, clean_registry
 
 
 def test_unknown_names_name_the_value_and_the_choices(pick_env):
-    with pytest.raises(ValueError, match=r"unknown policy 'nope': choose one of \['baseline', 'random', 'oracle'\]"):
+    with pytest.raises(ValueError, match=r"unknown policy 'nope': choose one of \['baseline', 'baseline-camera', 'random', 'oracle'\]"):
         make_policy("nope", pick_env)
     with pytest.raises(ValueError, match=r"unknown policy 'no/such/model.zip': no such model file; choose one of"):
         make_policy("no/such/model.zip", pick_env)

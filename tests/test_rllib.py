@@ -66,3 +66,24 @@ def test_berry_train_runs_rllib_checkpoints_resumes_and_the_policy_plays(tmp_pat
         assert (action == again).all()  # deterministic
     finally:
         env.close()
+    # the evaluator (and berry eval --policy) takes the checkpoint folder by path
+    from agents.evaluation import evaluate
+
+    result = evaluate(str(run / "checkpoint"), "berry_env/PickIsolated-v0", 2, seed=900_000)
+    assert result["episodes"] == 2
+    # sampled actions, seeded per episode: the same records again, and other actions than the mean's
+    sampled = [evaluate(str(run / "checkpoint"), "berry_env/PickIsolated-v0", 2, seed=900_000,
+                        policy_options={"sample": True})["episodes_detail"] for _ in range(2)]
+    assert sampled[0] == sampled[1]
+    assert [e["episode_hash"] for e in sampled[0]] != [e["episode_hash"] for e in result["episodes_detail"]]
+
+
+def test_the_shipped_rllib_policy_picks_isolated_berries():
+    """The committed checkpoint (docs/cluster.md): sampled as RLlib trains and evaluates it, it
+    picked 197 of the 200 held-out episodes of seeds 2,000,000+, 19 of the first 20."""
+    from agents.evaluation import evaluate
+
+    checkpoint = ROOT / "agents" / "policies" / "rllib_ppo_isolated" / "checkpoint"
+    result = evaluate(str(checkpoint), "berry_env/PickIsolated-v0", 20, seed=2_000_000,
+                      policy_options={"sample": True})
+    assert sum(e["success"] for e in result["episodes_detail"]) >= 18

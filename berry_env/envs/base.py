@@ -7,8 +7,10 @@ subclass names its task class, its default scene and its observation modes; rese
 the same for all:
 
 * ``reset``: check the options, seed ``np_random``, draw the scene, ``world.reset``, the task's
-  ``reset`` (detections, the gripper's start, the sunlight), one IR sample;
-* ``step``: check the action, the task's ``act``, one IR sample, the task's ``evaluate``.
+  ``reset`` (detections, the gripper's start, the sunlight), the camera stream's start
+  (``obs_mode="camera"``, on a child generator of ``np_random``), one IR sample;
+* ``step``: check the action, the task's ``act``, one IR sample, the camera stream's images
+  (``obs_mode="camera"``), the task's ``evaluate``.
 
 The observation is ``berry_env.observation``'s layout, relative to the task's current
 detection, with the task's extra values appended.
@@ -32,6 +34,7 @@ from berry_env import portable_math as pm
 from berry_env import observation as obsmod
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import cable_length
+from berry_env.perception.camera_stream import CameraStream, CameraStreamSpec
 from berry_env.perception.ir_array import IRSensorArray
 from berry_env.perception.ir_sensor import IRSensorSpec
 from berry_env.sim.scene import sample_scene, scene_capacity
@@ -39,7 +42,7 @@ from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 from berry_env.sim.world import BerryWorld
 from berry_env.tasks.pick import RewardWeights, inside_ring_all
 
-OBS_MODES = ("default", "privileged", "depth")
+OBS_MODES = ("default", "privileged", "depth", "camera")
 REWARD_TYPES = ("dense", "sparse")
 DEPTH_FAR = 0.30
 """[m] the depth image's far plane (255 = this far or farther)."""
@@ -218,6 +221,12 @@ class BerryEnv(gym.Env, EzPickle):
                                         calibration=sensor_cfg["calibration"])
         self.task = self.task_class(self.weights, self.sparse)
         self.dt = self.sim_spec.control_period
+        camera_spec = CameraStreamSpec(
+            rate_hz=sensor_cfg["camera_rate_hz"], latency_s=sensor_cfg["camera_latency_s"],
+            correlation_time_s=sensor_cfg["camera_correlation_time_s"], max_hidden=sensor_cfg["camera_max_hidden"],
+        )
+        self.camera_stream = CameraStream(camera_spec, self.dt) if obs_mode == "camera" else None
+        """The platform camera's detection stream (``obs_mode="camera"``), else None."""
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.dt}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.task.action_size,), dtype=np.float32)
         low, high = obsmod.state_bounds(geometry)
@@ -235,6 +244,9 @@ class BerryEnv(gym.Env, EzPickle):
                 np.concatenate([low, -np.ones(obsmod.PRIVILEGED.size, np.float32)]),
                 np.concatenate([high, np.ones(obsmod.PRIVILEGED.size, np.float32)]), dtype=np.float32,
             )
+        elif obs_mode == "camera":
+            self.observation_space = spaces.Box(np.concatenate([low, obsmod.CAMERA.low]),
+                                                np.concatenate([high, obsmod.CAMERA.high]), dtype=np.float32)
         elif obs_mode == "depth":
             self.observation_space = spaces.Dict({
                 "state": state_space,
@@ -254,6 +266,8 @@ class BerryEnv(gym.Env, EzPickle):
         scene = sample_scene(episode_cfg, self.np_random)
         self.world.reset(scene, punnet=self.task.punnet, capacity=scene_capacity(episode_cfg))
         self.task.reset(self.world, self.ir_sensors, self.np_random)
+        if self.camera_stream is not None:  # a child generator: np_random's own draws stay those of the default mode
+            self.camera_stream.reset(self.world, scene, self.task.detection, self.np_random.spawn(1)[0])
         self._episode_over = False
         self._sample_ir()
         return self.observation(), self.task.reset_info(self.world)
@@ -264,6 +278,8 @@ class BerryEnv(gym.Env, EzPickle):
         a = self._validate_action(action)
         self.task.act(self.world, a)
         self._sample_ir()
+        if self.camera_stream is not None:
+            self.camera_stream.step(self.world)
         reward, terminated, info = self.task.evaluate(self.world)
         self._episode_over = terminated
         return self.observation(), float(reward), bool(terminated), False, info
@@ -290,6 +306,8 @@ class BerryEnv(gym.Env, EzPickle):
             return np.concatenate([state, self._privileged()]).astype(np.float32)
         if self.obs_mode == "depth":
             return {"state": state, "depth": self._depth_image()}
+        if self.obs_mode == "camera":
+            return np.concatenate([state, self._camera_values()]).astype(np.float32)
         return state
 
     def render(self):
@@ -374,6 +392,12 @@ class BerryEnv(gym.Env, EzPickle):
             self._ir_dist, rel[nearest], w.berries[0].attached, ring[0], self.task.state.damaged[0], ring[1:].sum(),
         )
         return np.clip(extra, -1.0, 1.0).astype(np.float32)
+
+    def _camera_values(self) -> np.ndarray:
+        stream, w = self.camera_stream, self.world
+        latest = stream.latest
+        return obsmod.encode_camera(np.empty(obsmod.CAMERA.size), w.mount_position() - latest.shoulder_centre,
+                                    latest.shoulder_diameter, latest.hidden, stream.age(w.sim_time))
 
     def _depth_image(self) -> np.ndarray:
         w, g = self.world, self.geometry

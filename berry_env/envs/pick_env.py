@@ -43,6 +43,11 @@ the number of other berries inside the ring / 10; all clipped to [-1, 1].
 ``obs_mode="depth"`` gives a Dict with the default vector under ``"state"`` and a
 48 x 48 depth image from a camera in the container looking up through the
 fingers under ``"depth"`` (uint8, 1 x 48 x 48, 0-255 for 0-0.3 m).
+``obs_mode="camera"``, ``Box(float32, (19,))``, appends the platform camera's detection stream
+(``berry_env.perception.camera_stream``; ``berry_env.observation.CAMERA``): the gripper's
+displacement from the latest reported detection of the target (3, / 0.35 m), its detected
+diameter (/ 60 mm), its hidden fraction and its age (/ 1 s, saturating at 1).  The first 13
+values are the default observation, bit for bit.
 """
 
 from __future__ import annotations

@@ -40,13 +40,16 @@ class Detection:
     """[-] fraction of the berry's visible side hidden behind other things."""
 
 
-def sight_lines(centre: np.ndarray, shape: BerryShape) -> tuple[np.ndarray, np.ndarray]:
-    """The camera's position [m] for a berry whose shoulder centre is ``centre`` [m], and the
-    ``OCCLUSION_RAYS`` points [m] (inside the berry, halfway from its camera-facing surface to its
-    axis) that the occlusion sight lines aim at: a grid over its silhouette, rows along its axis."""
-    cam = centre + CAMERA_OFFSET
-    u = np.linspace(-0.8, 0.8, 8)
-    v = np.linspace(-0.2, 0.9, OCCLUSION_RAYS // 8)
+def sight_lines(centre: np.ndarray, shape: BerryShape, camera: np.ndarray | None = None,
+                inset: float = 0.5, rows: int = OCCLUSION_RAYS // 8, columns: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """The camera's position [m] for a berry whose shoulder centre is ``centre`` [m] (``camera``
+    where given, else ``centre + CAMERA_OFFSET``), and the ``OCCLUSION_RAYS`` points [m] (inside
+    the berry, ``inset`` of the way from its camera-facing surface to its axis: halfway by
+    default) that the occlusion sight lines aim at: a grid over its silhouette of ``columns``
+    columns and ``rows`` rows along its axis (``OCCLUSION_RAYS`` points by default)."""
+    cam = centre + CAMERA_OFFSET if camera is None else np.asarray(camera, dtype=np.float64)
+    u = np.linspace(-0.8, 0.8, columns)
+    v = np.linspace(-0.2, 0.9, rows)
     to_cam = (cam - centre) / pm.norm(cam - centre)
     side = np.cross(to_cam, [0.0, 0.0, 1.0])
     side /= pm.norm(side)
@@ -55,7 +58,7 @@ def sight_lines(centre: np.ndarray, shape: BerryShape) -> tuple[np.ndarray, np.n
     drop = np.zeros((len(v), 1, 3))
     drop[:, 0, 2] = -(depth - shape.shoulder_depth)
     bulge = np.sqrt(np.maximum(0.0, 1 - u * u))[None, :, None]
-    pts = (centre + drop + side * u[None, :, None] * rad + to_cam * rad * bulge * 0.5).reshape(-1, 3)
+    pts = (centre + drop + side * u[None, :, None] * rad + to_cam * rad * bulge * (1.0 - inset)).reshape(-1, 3)
     return cam, pts
 
 

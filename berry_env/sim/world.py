@@ -384,7 +384,18 @@ class BerryWorld:
         (lx, ly, depth) = PUNNET_SIZE
         return bool(abs(rel[0]) < lx / 2 and abs(rel[1]) < ly / 2 and -0.005 < rel[2] < depth + 0.02)
 
-    def count_blocked_lines(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool) -> int:
+    def _bounding_sizes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """[m] every berry's length and bounding radius and every leaf's bounding radius, for the
+        scene the world holds (computed once per scene)."""
+        if getattr(self, "_bounding_scene", None) is not self.scene:
+            self._bounding = (np.array([b.spec.shape.length for b in self.berries]),
+                              np.array([berry_bounding_radius(b.spec) for b in self.berries]),
+                              np.array([leaf_bounding_radius(lf.size, self.materials) for lf in self.scene.leaves]))
+            self._bounding_scene = self.scene
+        return self._bounding
+
+    def count_blocked_lines(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool,
+                            leave_filters: bool = False) -> int:
         """How many of the sight lines from ``cam`` [m] to ``pts`` [m] (points inside berry ``index``,
         halfway to its axis; ``berry_env.perception.camera.sight_lines``) are blocked by another
         body (the gripper too, if ``gripper_placed``).
@@ -395,18 +406,25 @@ class BerryWorld:
         line): Bullet's simple broadphase, which determinism needs, tests every ray against every
         body (a ray that meets a hull costs 10-30 us, one that misses ~1 us, measured), so the rest
         are left out of the test by their collision filter group for these rays.  Ground and gutter
-        are never in the way."""
+        are never in the way.
+
+        ``leave_filters``: change no body's collision filter, and count a line as blocked when the
+        first body it meets is not the target.  A filter change takes the body out of Bullet's
+        collision world and puts it back, which drops its contact points (and the solver's warm
+        start with them) and reorders the solver's work: the physics that follows differs in its
+        last bits.  Detections during an episode (the camera stream) use this, so looking does
+        not change what happens; each line is then tested against every body of the mask instead
+        of the few in its way."""
         c = self.client
         calyx, axis, _ = self.fruit_states()
         others = [i for i in range(len(self.berries)) if i != index]
         uids = [self.berries[i].uid for i in others] + [uid for uid, _ in self.leaves]
-        lengths = np.array([self.berries[i].spec.shape.length for i in others])
-        centres = [calyx[others] + axis[others] * (lengths / 2.0)[:, None]] if others else []
+        lengths, berry_radii, leaf_radii = self._bounding_sizes()
+        centres = [calyx[others] + axis[others] * (lengths[others] / 2.0)[:, None]] if others else []
         if self.leaves:
             centres.append(np.array([c.getBasePositionAndOrientation(uid)[0] for uid, _ in self.leaves]))
         centres = np.concatenate(centres) if centres else np.zeros((0, 3))
-        radii = np.array([berry_bounding_radius(self.berries[i].spec) for i in others]
-                         + [leaf_bounding_radius(lf.size, self.materials) for lf in self.scene.leaves])
+        radii = np.concatenate([berry_radii[others], leaf_radii])
         seg = pts - cam  # (n, 3)
         rel = centres - cam  # (m, 3)
         t = np.clip(pm.dot(seg[:, None, :], rel[None, :, :]) / pm.dot(seg, seg)[:, None], 0.0, 1.0)  # (n, m)
@@ -426,6 +444,12 @@ class BerryWorld:
             rays |= through
         if not rays.any():
             return 0
+        if leave_filters:
+            target = self.berries[index].uid
+            n = int(rays.sum())
+            hits = c.rayTestBatch([cam.tolist()] * n, pts[rays].tolist(),
+                                  collisionFilterMask=COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_in_way else 0))
+            return sum(1 for h in hits if h[0] not in (-1, target))
         left_out = [self.berries[index].uid] + [u for u, needed in zip(uids, meets.any(axis=0)) if not needed]
         mask = COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_in_way else 0)
         n = int(rays.sum())

@@ -3,7 +3,8 @@
 backend: rllib
 algo: ppo
 env_id: berry_env/PickIsolated-v0
-env_kwargs: {}
+env_kwargs:               # reward terms (berry_env.tasks.pick): a cut that fails costs more than an episode of
+  failure_weight: 10.0    # time and alignment penalties, so "cut at once" (-2 by default) is not the best a new policy finds
 seed: 1000                # env runners: seeds from 1000 (RLlib's debugging(seed=...))
 num_env_runners: 2        # one per core of the 2-core machine
 total_timesteps: 1000000

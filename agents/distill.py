@@ -1,0 +1,337 @@
+"""``berry distill``: a privileged teacher distilled into a student that sees only what the robot
+senses, by DAgger (Ross, Gordon & Bagnell 2011), on stable-baselines3 policies.
+
+The teacher is a registered policy that may read the simulator (``oracle``: it keeps per-episode
+flags, which it updates from the world at every call, so asked at every step of the student's
+own episode its labels follow the student's trajectory).  The student is an SB3 ``PPO`` actor
+(``MlpPolicy``) whose input is the last ``history`` observations of the config's env (default
+plus camera stream with ``obs_mode: camera``), oldest first, the first one repeated before there
+are enough (:class:`HistoryPolicy`, which ``berry eval`` wraps around it; Gymnasium's
+``FrameStackObservation(env, history, padding_type="reset")`` then ``FlattenObservation`` give
+the same vectors, for RL fine-tuning).  DAgger round ``i``:
+
+1. run ``episodes_per_round`` training episodes (seeds ``seed + i x episodes_per_round`` ...),
+   each step taking the teacher's action with probability ``beta_i = beta0 x beta_decay ^ i``
+   (a draw from the run's seeded generator) and the student's otherwise; label every step's
+   student input with the teacher's action;
+2. add them to the data of all rounds and fit the student's deterministic action (the Gaussian's
+   mean) to the labels, ``epochs`` passes, Adam: the motion and servo commands by mean squared
+   error, the cut command as the decision it is, by a logistic loss on its margin over the cut
+   threshold (the student cuts when its command exceeds the threshold, as the env does).  The
+   teacher cuts on one step of an episode in a hundred or so; those steps' loss is weighted by
+   ``cut_weight`` (``balanced``: the ratio of steps without a cut to steps with one, so both
+   count alike; without it the fitted command never reaches the threshold);
+3. save the student (``round_<i>/model.zip``), evaluate it on ``eval_episodes`` held-out episodes
+   (seeds ``eval_seed`` ...) through ``agents.evaluation`` as ``berry eval`` would, log its
+   damage-free rate and loss to TensorBoard (``tb/``) and ``progress.csv``, and keep the best as
+   ``best/model.zip``.
+
+``--resume RUN_DIR`` goes on from the last finished round (its data, student and generator state).
+Every seed and setting is in the YAML, saved beside each model as ``config.yaml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from collections import deque
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import berry_env  # noqa: F401  (registers the ids)
+from agents.train import check_config_keys, with_overrides
+from berry_env.config import load_yaml
+from berry_env.tasks.base import CUT_THRESHOLD
+
+CUT_INDEX = 4
+"""The cut command's index in a Pick action."""
+CUT_MARGIN_SCALE = 4.0
+"""[-] the logistic loss's scale on the cut command's margin: ours, a command 0.5 past the
+threshold (0 or 1) costs softplus(-2), 0.13, where the squared error of a motion command 0.5 off
+costs 0.25."""
+
+DISTILL_KEYS = {"env_id", "env_kwargs", "teacher", "teacher_options", "history", "net_arch", "seed", "eval_seed", "eval_episodes",
+                "rounds", "episodes_per_round", "beta0", "beta_decay", "epochs", "batch_size", "learning_rate",
+                "eval_workers", "cut_weight", "out_dir"}
+REQUIRED = {"env_id", "teacher", "history", "rounds", "episodes_per_round"}
+
+
+def load_config(path: str | Path) -> dict:
+    """Read and check a distillation YAML (unknown or missing keys are an error naming them)."""
+    cfg = check_config_keys(load_yaml(path), DISTILL_KEYS, REQUIRED, path)
+    cfg.setdefault("env_kwargs", {})
+    cfg.setdefault("teacher_options", {})
+    cfg.setdefault("net_arch", [256, 256])
+    cfg.setdefault("seed", 1000)
+    cfg.setdefault("eval_seed", 900_000)
+    cfg.setdefault("eval_episodes", 50)
+    cfg.setdefault("beta0", 1.0)
+    cfg.setdefault("beta_decay", 0.5)
+    cfg.setdefault("epochs", 10)
+    cfg.setdefault("batch_size", 512)
+    cfg.setdefault("learning_rate", 1e-3)
+    cfg.setdefault("eval_workers", 2)
+    cfg.setdefault("cut_weight", "balanced")
+    cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
+    for key in ("history", "rounds", "episodes_per_round", "epochs", "batch_size", "eval_episodes", "eval_workers"):
+        if not (isinstance(cfg[key], int) and not isinstance(cfg[key], bool) and cfg[key] >= 1):
+            raise ValueError(f"{path}: {key} must be a whole number >= 1, got {cfg[key]!r}")
+    weight = cfg["cut_weight"]
+    if not (weight == "balanced" or (isinstance(weight, (int, float)) and not isinstance(weight, bool) and weight > 0)):
+        raise ValueError(f"{path}: cut_weight must be 'balanced' or a number > 0, got {weight!r}")
+    for key in ("beta0", "beta_decay"):
+        if not (isinstance(cfg[key], (int, float)) and 0.0 <= cfg[key] <= 1.0):
+            raise ValueError(f"{path}: {key} must lie in [0, 1], got {cfg[key]!r}")
+    return cfg
+
+
+def stacked_space(space: gym.spaces.Box, history: int) -> gym.spaces.Box:
+    """The student's input space: ``history`` copies of the env's observation box, flat."""
+    return gym.spaces.Box(np.tile(space.low, history), np.tile(space.high, history), dtype=np.float32)
+
+
+class HistoryPolicy:
+    """A policy on the last ``history`` observations (oldest first, flat; the first observation of
+    an episode repeated until there are enough): SB3's ``predict`` on single observations, the
+    history cleared by ``reset()`` or ``episode_start``."""
+
+    def __init__(self, inner, history: int) -> None:
+        self.inner = inner
+        self.history = int(history)
+        self._frames: deque = deque(maxlen=self.history)
+
+    def reset(self, index: int = 0) -> None:
+        self._frames.clear()
+
+    def stack(self, observation) -> np.ndarray:
+        """Take in one observation; the student's input now (float32, flat)."""
+        obs = np.asarray(observation, dtype=np.float32).reshape(-1)
+        if not self._frames:
+            self._frames.extend([obs] * self.history)
+        else:
+            self._frames.append(obs)
+        return np.concatenate(self._frames)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
+            self.reset()
+        action, _ = self.inner.predict(self.stack(observation), deterministic=deterministic)
+        return action, state
+
+
+def _new_student(cfg: dict, env) -> "PPO":  # noqa: F821
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    # an SB3 model needs an env of the student's spaces only to be built: a stand-in with them
+    space = stacked_space(env.observation_space, cfg["history"])
+    action_space = env.action_space
+    venv = make_vec_env(lambda: _SpacesOnly(space, action_space), n_envs=1)
+    model = PPO("MlpPolicy", venv, seed=cfg["seed"], device="cpu", verbose=0, learning_rate=cfg["learning_rate"],
+                policy_kwargs={"net_arch": list(cfg["net_arch"])})
+    return model
+
+
+class _SpacesOnly(gym.Env):
+    """An env with given spaces that is never stepped (SB3 builds a model from an env's spaces)."""
+
+    def __init__(self, observation_space, action_space) -> None:
+        self.observation_space, self.action_space = observation_space, action_space
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, True, False, {}
+
+
+def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float, rng: np.random.Generator,
+            bar=None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """DAgger's data from episodes of ``seeds``: (student inputs, teacher actions, stats).  Each step
+    the executed action is the teacher's with probability ``beta``, else the student's."""
+    inputs, labels = [], []
+    wins = steps = 0
+    for s in seeds:
+        obs, _ = env.reset(seed=s)
+        if hasattr(teacher, "reset"):
+            teacher.reset(0)
+        student.reset()
+        while True:
+            x = student.stack(obs)
+            label, _ = teacher.predict(obs, deterministic=True)
+            label = np.clip(np.asarray(label, dtype=np.float32), -1.0, 1.0)
+            inputs.append(x)
+            labels.append(label)
+            if rng.random() < beta:
+                action = label
+            else:
+                action, _ = student.inner.predict(x, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+            if terminated or truncated:
+                wins += bool(info["is_success"])
+                break
+        if bar is not None:
+            bar.update(1)
+    return np.array(inputs), np.array(labels), {"episodes": len(seeds), "steps": steps, "success": wins / len(seeds)}
+
+
+def cut_weight_of(labels: np.ndarray, setting) -> float:
+    """The weight of the cut command's error on steps whose label cuts: ``setting``, or for
+    ``"balanced"`` the ratio of steps without a cut to steps with one (1 if there are none)."""
+    cuts = int(np.count_nonzero(labels[:, CUT_INDEX] > CUT_THRESHOLD))
+    if setting != "balanced":
+        return float(setting)
+    return (len(labels) - cuts) / cuts if cuts else 1.0
+
+
+def fit(model, inputs: np.ndarray, labels: np.ndarray, epochs: int, batch_size: int, rng: np.random.Generator,
+        cut_weight: float = 1.0) -> float:
+    """Fit the student's deterministic action to ``labels``: mean squared error on the motion and
+    servo commands, a logistic loss on the cut command's margin over ``CUT_THRESHOLD`` (weighted by
+    ``cut_weight`` on steps whose label cuts); the last epoch's mean loss per step."""
+    import torch
+
+    policy = model.policy
+    cuts = labels[:, CUT_INDEX] > CUT_THRESHOLD
+    sign_all = torch.as_tensor(np.where(cuts, 1.0, -1.0).astype(np.float32))
+    w_all = torch.as_tensor(np.where(cuts, cut_weight, 1.0).astype(np.float32))
+    policy.set_training_mode(True)
+    x_all = torch.as_tensor(inputs, dtype=torch.float32)
+    y_all = torch.as_tensor(labels, dtype=torch.float32)
+    loss_value = float("nan")
+    for _ in range(epochs):
+        order = rng.permutation(len(inputs))
+        total, count = 0.0, 0
+        for start in range(0, len(order), batch_size):
+            idx = torch.as_tensor(order[start:start + batch_size])
+            mean = policy.get_distribution(x_all[idx]).distribution.mean
+            motion = ((mean[:, :CUT_INDEX] - y_all[idx, :CUT_INDEX]) ** 2).sum(dim=1)
+            margin = CUT_MARGIN_SCALE * (mean[:, CUT_INDEX] - CUT_THRESHOLD) * sign_all[idx]
+            decision = w_all[idx] * torch.nn.functional.softplus(-margin)
+            loss = (motion + decision).mean()
+            policy.optimizer.zero_grad()
+            loss.backward()
+            policy.optimizer.step()
+            total += float(loss.detach()) * len(idx)
+            count += len(idx)
+        loss_value = total / count
+    policy.set_training_mode(False)
+    return loss_value
+
+
+def save_student(model, cfg: dict, folder: Path) -> Path:
+    """``folder/model.zip`` with ``config.yaml`` beside it (what ``berry eval --policy`` reads: the
+    algorithm, the env kwargs and the history)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    model.save(folder / "model.zip")
+    meta = {**cfg, "algo": "ppo", "residual": False, "student_of": cfg["teacher"]}
+    (folder / "config.yaml").write_text(yaml.safe_dump(meta, sort_keys=True))
+    return folder / "model.zip"
+
+
+def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = True, log=print) -> Path:
+    """Run the config's DAgger rounds (from the last finished one of ``resume``, a run folder);
+    returns the run folder."""
+    import torch
+    from stable_baselines3 import PPO
+    from torch.utils.tensorboard import SummaryWriter
+
+    from agents.evaluation import evaluate
+    from agents.registry import make_policy
+
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg["seed"])
+    out = Path(resume or cfg["out_dir"])
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
+    env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
+    teacher = make_policy(cfg["teacher"], env, **dict(cfg["teacher_options"]))
+    state_file = out / "state.json"
+    if resume is not None and state_file.is_file():
+        state = json.loads(state_file.read_text())
+        model = PPO.load(out / f"round_{state['round']}" / "model.zip", device="cpu")
+        data = np.load(out / "data.npz")
+        inputs, labels = list(data["inputs"]), list(data["labels"])
+        rng = np.random.default_rng()
+        rng.bit_generator.state = state["rng"]
+        first, best = state["round"] + 1, state["best"]
+        log(f"resuming {out} after round {state['round']}: {len(inputs)} labelled steps")
+    else:
+        model = _new_student(cfg, env)
+        inputs, labels = [], []
+        rng = np.random.default_rng(cfg["seed"])
+        first, best = 0, -1.0
+    student = HistoryPolicy(model, cfg["history"])
+    writer = SummaryWriter(str(out / "tb"))
+    new_log = not (out / "progress.csv").exists()
+    bar = None
+    if progress_bar:
+        from tqdm import tqdm
+
+        bar = tqdm(total=(cfg["rounds"] - first) * cfg["episodes_per_round"], unit="episode", desc="distill")
+    try:
+        with open(out / "progress.csv", "a", newline="", encoding="utf-8") as fh:
+            table = csv.writer(fh)
+            if new_log:
+                table.writerow(["round", "beta", "labelled_steps", "rollout_success", "loss", "eval_damage_free",
+                                "wall_s"])
+            for i in range(first, cfg["rounds"]):
+                t0 = time.time()
+                beta = cfg["beta0"] * cfg["beta_decay"] ** i
+                n = cfg["episodes_per_round"]
+                seeds = list(range(cfg["seed"] + i * n, cfg["seed"] + (i + 1) * n))
+                x, y, stats = collect(env, teacher, student, seeds, beta, rng, bar)
+                inputs.extend(x)
+                labels.extend(y)
+                data_y = np.array(labels)
+                loss = fit(model, np.array(inputs), data_y, cfg["epochs"], cfg["batch_size"], rng,
+                           cut_weight_of(data_y, cfg["cut_weight"]))
+                path = save_student(model, cfg, out / f"round_{i}")
+                result = evaluate(str(path), cfg["env_id"], cfg["eval_episodes"], cfg["eval_seed"],
+                                  cfg["eval_workers"], dict(cfg["env_kwargs"]))
+                rate = result["damage_free_success_rate"]
+                if rate > best:
+                    best = rate
+                    save_student(model, cfg, out / "best")
+                np.savez_compressed(out / "data.npz", inputs=np.array(inputs), labels=np.array(labels))
+                state_file.write_text(json.dumps({"round": i, "best": best, "rng": rng.bit_generator.state}))
+                wall = time.time() - t0
+                table.writerow([i, beta, len(inputs), stats["success"], loss, rate, round(wall, 1)])
+                fh.flush()
+                for key, value in (("beta", beta), ("labelled_steps", len(inputs)), ("rollout_success", stats["success"]),
+                                   ("loss", loss), ("eval_damage_free", rate)):
+                    writer.add_scalar(f"distill/{key}", value, i)
+                writer.flush()
+                log(f"round {i}: beta {beta:.3f}, {len(inputs)} labelled steps, rollouts {stats['success']:.0%}, "
+                    f"loss {loss:.4f}, held-out damage-free {rate:.1%} ({wall:.0f} s)")
+    finally:
+        if bar is not None:
+            bar.close()
+        writer.close()
+        env.close()
+    save_student(model, cfg, out)
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="berry distill", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--config", required=True, help="a distillation YAML (configs/distill/*.yaml)")
+    parser.add_argument("--resume", default=None, metavar="RUN_DIR", help="go on from this run's last finished round")
+    parser.add_argument("--rounds", type=int, default=None, help="override the config's rounds")
+    parser.add_argument("--out", default=None, help="override the config's out_dir")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    cfg = with_overrides(load_config(args.config), rounds=args.rounds, out_dir=args.out)
+    out = distill(cfg, resume=args.resume, progress_bar=not args.no_progress)
+    print(f"student: {out / 'model.zip'} (best on the held-out episodes: {out / 'best' / 'model.zip'})")
+    return 0
+
+
+__all__ = ["HistoryPolicy", "collect", "distill", "fit", "load_config", "main", "save_student", "stacked_space"]

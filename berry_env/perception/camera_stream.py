@@ -1,0 +1,220 @@
+"""The platform camera's detection stream: the target re-detected while the gripper works
+(``obs_mode="camera"`` of the Pick envs).
+
+The paper's robot carries an RGB-D camera on its platform (Fig. 8) and looks once, before the
+approach (``berry_env.perception.camera.detect``).  The stream keeps looking: the camera stays
+where it stood for that first look (``CAMERA_OFFSET`` from the target's shoulder at the start;
+the platform does not move during a pick), and every ``1 / rate_hz`` it takes an image of the
+target as it is then:
+
+1. *hidden fraction*: the share of the sight lines from the camera to the target's
+   camera-facing side (a grid of ``STREAM_SIGHT_ROWS`` x ``STREAM_SIGHT_COLUMNS``) that another body blocks, with the gripper's fingers and body
+   counted as occluders as well as fruit and leaves (``BerryWorld.count_blocked_lines`` with
+   the gripper placed and no collision filter changed, so looking leaves the physics as it is),
+   measured on the image's own scene;
+2. *error*: per axis, ``sigma(h) x z``, with ``sigma(h) = detection_sigma + detection_occlusion_sigma
+   x h`` (the one-look detection's error model and the scene config's values) and ``z`` a
+   unit-variance Gauss-Markov process, ``z <- rho z + sqrt(1 - rho^2) n``, ``rho =
+   exp(-dt / correlation_time_s)``: an occlusion bias persists from one image to the next (the
+   diameter's error likewise, with ``diameter_sigma``).  The process starts from the first
+   look's own error, so the stream continues it;
+3. *dropout*: above ``max_hidden`` the image yields no detection;
+4. *latency*: a detection is reported ``latency_s`` after its image was taken.
+
+The observation gives the latest reported detection (relative to the gripper now), its hidden
+fraction and its age (time since its image was taken); the first look is the stream's first
+detection, reported at the reset with age 0.
+
+Every random number comes from the generator given to ``reset`` (4 normal draws per image,
+dropped or not): the env gives the stream a child of its ``np_random`` (``Generator.spawn``),
+so the scene, the first look and the IR noise of an episode are those of the default
+observation mode with the same seed and actions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from berry_env.perception.camera import CAMERA_OFFSET, Detection, sight_lines
+
+STREAM_SIGHT_ROWS = 4
+STREAM_SIGHT_COLUMNS = 4
+"""[-] rows and columns of the stream's sight-line grid: 16 lines, where the first look casts 48.
+Ours, for speed: Bullet's simple broadphase tests every ray against every body, so rays are dear
+in a PickDense scene; with 24 lines PickDense-v0 with the stream ran at 0.96x Panda's steps/s
+(``python benchmarks/env_speed.py --env berry_env/PickDense-v0``, random motion without the
+cut, 2026-12-17), with 16 at 1.36x (docs/performance.md).  16 resolve the hidden fraction to
+1/16."""
+
+STREAM_SIGHT_INSET = 0.1
+"""[-] the sight lines end this share of the way from the target's camera-facing surface to its
+axis (the first look's end halfway): a ray that ends just inside the hull costs less to cast,
+and nothing but the target lies between there and the halfway point."""
+
+
+@dataclass(frozen=True)
+class CameraStreamSpec:
+    """The stream's rate, latency, error correlation and dropout (``configs/sensors.yaml``'s
+    ``camera_*`` keys)."""
+
+    rate_hz: float = 10.0
+    """[Hz] images a second.  Ours: an RGB-D camera of the paper's kind (Intel RealSense) streams
+    30 frames/s; a fruit detector on the platform's computer processes about one in three.  A
+    whole number of the env's 50 ms control periods must lie between two images (20, 10, 5, 4,
+    2 or 1 Hz)."""
+
+    latency_s: float = 0.1
+    """[s] from an image to its detection's report: ours, one detector period (the time to
+    process the image).  A whole number of control periods."""
+
+    correlation_time_s: float = 0.3
+    """[s] correlation time of the detection error.  Ours: the error of a partly hidden berry is
+    a bias from which part of it shows, and that changes as the gripper moves the cluster: at the
+    search speed (0.1 m/s) the gripper moves by a shoulder diameter (30 mm) in 0.3 s."""
+
+    max_hidden: float = 0.8
+    """[-] above this hidden fraction an image gives no detection.  Ours: with less than a fifth
+    of its camera-facing side in view (3 or fewer of the 16 sight lines) too little of the berry
+    shows to fit its centre and size."""
+
+    def __post_init__(self) -> None:
+        for name in ("rate_hz", "latency_s", "correlation_time_s", "max_hidden"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
+                raise ValueError(f"camera stream: {name} = {value!r} must be a finite number")
+        if self.rate_hz <= 0:
+            raise ValueError(f"camera stream: rate_hz = {self.rate_hz!r} must be > 0")
+        if self.latency_s < 0:
+            raise ValueError(f"camera stream: latency_s = {self.latency_s!r} must be >= 0")
+        if self.correlation_time_s <= 0:
+            raise ValueError(f"camera stream: correlation_time_s = {self.correlation_time_s!r} must be > 0")
+        if not 0.0 <= self.max_hidden <= 1.0:
+            raise ValueError(f"camera stream: max_hidden = {self.max_hidden!r} must lie in [0, 1]")
+
+    def period_steps(self, control_period: float) -> int:
+        """Control periods from one image to the next; ValueError, naming the rate, unless a whole
+        number of ``control_period`` [s] (at least one) lies between two images."""
+        steps = 1.0 / (self.rate_hz * control_period)
+        whole = round(steps)
+        if whole < 1 or abs(steps - whole) > 1e-9:
+            raise ValueError(
+                f"camera stream: rate_hz = {self.rate_hz!r} must divide the control rate "
+                f"{1.0 / control_period:g} Hz by a whole number (one image every 1, 2, 3, ... control periods)"
+            )
+        return whole
+
+    def latency_steps(self, control_period: float) -> int:
+        """Control periods from an image to its report; ValueError, naming the latency, unless a
+        whole number of ``control_period`` [s]."""
+        steps = self.latency_s / control_period
+        whole = round(steps)
+        if abs(steps - whole) > 1e-9:
+            raise ValueError(
+                f"camera stream: latency_s = {self.latency_s!r} must be a whole number of "
+                f"{control_period!r} s control periods"
+            )
+        return whole
+
+
+@dataclass(frozen=True)
+class StreamDetection:
+    """One detection of the stream (SI, world frame)."""
+
+    shoulder_centre: np.ndarray
+    """[m] the detected centre of the target's shoulder."""
+    shoulder_diameter: float
+    """[m] the detected shoulder diameter."""
+    hidden: float
+    """[-] the hidden fraction of the target in its image."""
+    image_time: float
+    """[s] sim time the image was taken."""
+
+
+class CameraStream:
+    """The target's detection stream for one env (see the module docstring)."""
+
+    def __init__(self, spec: CameraStreamSpec, control_period: float) -> None:
+        self.spec = spec
+        self.control_period = float(control_period)
+        self.period_steps = spec.period_steps(control_period)
+        self.latency_steps = spec.latency_steps(control_period)
+        self.latest: StreamDetection | None = None
+        self.images = 0
+        """Images taken this episode (the first look included)."""
+        self.dropped = 0
+        """Images that gave no detection this episode (hidden above ``max_hidden``)."""
+        self.last_hidden = 0.0
+        """[-] the hidden fraction in the latest image, whether or not it gave a detection."""
+
+    def reset(self, world, scene, first_look: Detection, rng: np.random.Generator) -> None:
+        """Start an episode from the first look (the task's detection, taken before the gripper
+        was placed): the camera's position, the error process's state, and the first detection."""
+        self.rng = rng
+        self.scene = scene
+        true_centre = world.fruit_shoulder_centre(0)
+        self.camera = true_centre + CAMERA_OFFSET
+        # the sight-line grid, laid out once facing the camera, moves with the berry's shoulder
+        _, pts = sight_lines(true_centre, world.berries[0].spec.shape, self.camera, STREAM_SIGHT_INSET,
+                             STREAM_SIGHT_ROWS, STREAM_SIGHT_COLUMNS)
+        self._grid = pts - true_centre
+        true_diameter = world.berries[0].spec.shoulder_diameter
+        sigma = scene.detection_sigma + scene.detection_occlusion_sigma * first_look.occlusion
+        d_sigma = scene.diameter_sigma + scene.diameter_occlusion_sigma * first_look.occlusion
+        self._z = np.zeros(4)
+        if sigma > 0.0:
+            self._z[:3] = (first_look.shoulder_centre - true_centre) / sigma
+        if d_sigma > 0.0:
+            self._z[3] = (first_look.shoulder_diameter - true_diameter) / d_sigma
+        self._rho = math.exp(-self.period_steps * self.control_period / self.spec.correlation_time_s)
+        self._pending: list[tuple[int, StreamDetection | None]] = []
+        self._step = 0
+        self.latest = StreamDetection(np.array(first_look.shoulder_centre, dtype=np.float64),
+                                      float(first_look.shoulder_diameter), float(first_look.occlusion),
+                                      float(world.sim_time))
+        self.images, self.dropped, self.last_hidden = 1, 0, float(first_look.occlusion)
+
+    def step(self, world) -> None:
+        """After one control period: take an image if one is due, then report every detection
+        whose latency has passed."""
+        self._step += 1
+        if self._step % self.period_steps == 0:
+            self._pending.append((self._step + self.latency_steps, self._image(world)))
+        while self._pending and self._pending[0][0] <= self._step:
+            detection = self._pending.pop(0)[1]
+            if detection is not None:
+                self.latest = detection
+
+    def sight_points(self, world) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's position [m] and the points [m] its sight lines aim at now: the episode's
+        grid (``STREAM_SIGHT_ROWS`` x ``STREAM_SIGHT_COLUMNS``, laid out at the reset facing the
+        camera) moved with the target's shoulder centre."""
+        return self.camera, world.fruit_shoulder_centre(0) + self._grid
+
+    def age(self, sim_time: float) -> float:
+        """[s] time since the latest reported detection's image was taken."""
+        return float(sim_time - self.latest.image_time)
+
+    def _image(self, world) -> StreamDetection | None:
+        """The detection in an image taken now, or None when the target is hidden above
+        ``max_hidden`` (its random numbers are drawn either way)."""
+        scene, target = self.scene, world.berries[0]
+        centre = world.fruit_shoulder_centre(0)
+        cam, pts = self.sight_points(world)
+        hidden = world.count_blocked_lines(0, cam, pts, True, leave_filters=True) / len(pts)
+        rho = self._rho
+        self._z = rho * self._z + math.sqrt(1.0 - rho * rho) * self.rng.normal(0.0, 1.0, 4)
+        self.images += 1
+        self.last_hidden = hidden
+        if hidden > self.spec.max_hidden:
+            self.dropped += 1
+            return None
+        sigma = scene.detection_sigma + scene.detection_occlusion_sigma * hidden
+        d_sigma = scene.diameter_sigma + scene.diameter_occlusion_sigma * hidden
+        return StreamDetection(centre + sigma * self._z[:3], float(target.spec.shoulder_diameter + d_sigma * self._z[3]),
+                               hidden, float(world.sim_time))
+
+
+__all__ = ["STREAM_SIGHT_COLUMNS", "STREAM_SIGHT_INSET", "STREAM_SIGHT_ROWS", "CameraStream", "CameraStreamSpec", "StreamDetection"]

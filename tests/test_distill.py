@@ -1,0 +1,125 @@
+"""``berry distill`` (agents/distill.py): a DAgger smoke run that trains, saves, resumes, loads and
+evaluates; the student's history; the teacher's labels on the student's own states."""
+
+from __future__ import annotations
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import berry_env  # noqa: F401
+from agents import distill
+from agents.evaluation import evaluate
+from agents.registry import make_policy, policy_env_kwargs
+
+ENV = "berry_env/PickIsolated-v0"
+
+
+def _config(tmp_path, **over):
+    cfg = {"env_id": ENV, "env_kwargs": {"obs_mode": "camera"}, "teacher": "oracle", "history": 3,
+           "net_arch": [16, 16], "rounds": 2, "episodes_per_round": 2, "eval_episodes": 2, "eval_workers": 1,
+           "epochs": 2, "seed": 7, "out_dir": str(tmp_path / "run")}
+    cfg.update(over)
+    path = tmp_path / "distill.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_a_small_run_trains_saves_resumes_loads_and_evaluates(tmp_path):
+    from berry_cli import cli
+
+    path = _config(tmp_path)
+    assert cli.main(["distill", "--config", str(path), "--no-progress"]) == 0
+    run = tmp_path / "run"
+    for name in ("model.zip", "config.yaml", "data.npz", "state.json", "best/model.zip", "round_0/model.zip",
+                 "round_1/model.zip"):
+        assert (run / name).is_file(), name
+    assert list((run / "tb").iterdir())  # TensorBoard events
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    assert [int(r["round"]) for r in rows] == [0, 1]
+    assert float(rows[0]["beta"]) == 1.0 and float(rows[1]["beta"]) == 0.5
+    assert int(rows[1]["labelled_steps"]) > int(rows[0]["labelled_steps"]) > 0
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert saved["seed"] == 7 and saved["history"] == 3 and saved["teacher"] == "oracle"
+    # resume: one more round on top of the data so far
+    assert cli.main(["distill", "--config", str(path), "--resume", str(run), "--rounds", "3", "--no-progress"]) == 0
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    assert [int(r["round"]) for r in rows] == [0, 1, 2]
+    assert int(rows[2]["labelled_steps"]) > int(rows[1]["labelled_steps"])
+    # the student loads by path, on the env it was trained on, and evaluates like any policy
+    model = str(run / "model.zip")
+    assert policy_env_kwargs(model) == {"obs_mode": "camera"}
+    env = gym.make(ENV, obs_mode="camera")
+    try:
+        policy = make_policy(model, env)
+        assert isinstance(policy, distill.HistoryPolicy) and policy.history == 3
+    finally:
+        env.close()
+    result = evaluate(model, ENV, 2, seed=900_000)
+    assert result["episodes"] == 2 and len(result["episodes_detail"]) == 2
+
+
+def test_the_history_is_gymnasiums_frame_stack():
+    """The student's input equals FrameStackObservation(padding_type="reset") then FlattenObservation."""
+    from gymnasium.wrappers import FlattenObservation, FrameStackObservation
+
+    stacked = FlattenObservation(FrameStackObservation(gym.make(ENV, obs_mode="camera"), 4, padding_type="reset"))
+    plain = gym.make(ENV, obs_mode="camera")
+    history = distill.HistoryPolicy(None, 4)
+    a, _ = stacked.reset(seed=3)
+    b, _ = plain.reset(seed=3)
+    assert np.array_equal(a, history.stack(b))
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        action = rng.uniform(-1, 1, 5).astype(np.float32)
+        action[4] = -1.0
+        a = stacked.step(action)[0]
+        b = plain.step(action)[0]
+        assert np.array_equal(a, history.stack(b))
+    assert stacked.observation_space == distill.stacked_space(plain.observation_space, 4)
+    stacked.close()
+    plain.close()
+
+
+def test_with_beta_one_the_rollouts_are_the_teachers_and_every_step_is_labelled():
+    env = gym.make(ENV, obs_mode="camera")
+    teacher = make_policy("oracle", env)
+    student = distill.HistoryPolicy(None, 2)  # never asked to act: beta = 1
+    x, y, stats = distill.collect(env, teacher, student, [20, 21], 1.0, np.random.default_rng(0))
+    reference = evaluate("oracle", ENV, 2, seed=20, env_kwargs={"obs_mode": "camera"})
+    assert stats["success"] == reference["success_rate"]
+    assert stats["steps"] == sum(r["steps"] for r in reference["episodes_detail"]) == len(x) == len(y)
+    assert x.shape[1] == 2 * env.observation_space.shape[0] and y.shape[1] == 5
+    assert np.all(np.abs(y) <= 1.0)
+    env.close()
+
+
+def test_config_errors_name_the_key(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['round'\]"):
+        distill.load_config(_config(tmp_path, round=3))
+    with pytest.raises(ValueError, match="history must be a whole number >= 1, got 0"):
+        distill.load_config(_config(tmp_path, history=0))
+    with pytest.raises(ValueError, match=r"beta_decay must lie in \[0, 1\], got 1.5"):
+        distill.load_config(_config(tmp_path, beta_decay=1.5))
+
+
+def test_the_cut_steps_weight():
+    labels = np.full((10, 5), -1.0, dtype=np.float32)
+    labels[[3, 7], 4] = 1.0
+    assert distill.cut_weight_of(labels, "balanced") == 4.0  # 8 steps without a cut, 2 with one
+    assert distill.cut_weight_of(labels, 10) == 10.0
+    assert distill.cut_weight_of(labels[:3], "balanced") == 1.0  # no cut at all
+
+
+def test_teacher_options_reach_the_oracle(tmp_path):
+    env = gym.make(ENV)
+    try:
+        teacher = make_policy("oracle", env, hold_tolerance=0.01, cut_tolerance=0.004)
+        assert teacher.hold_tolerance == 0.01 and teacher.cut_tolerance == 0.004
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="cut_weight must be 'balanced' or a number > 0, got 0"):
+        distill.load_config(_config(tmp_path, cut_weight=0))
