@@ -258,7 +258,7 @@ class PaperController:
         cam = decode_camera(obs)
         if st.aim_sum is None or cam["age"] < st.last_age:
             offset = disp - cam["displacement"]  # [m] that detection's centre - the first look's
-            weight = (1.0 - cam["hidden"]) ** c.camera_weight_power
+            weight = float(pm.power(max(1.0 - cam["hidden"], 0.0), c.camera_weight_power))
             if st.aim_sum is None:
                 st.aim_sum = np.zeros(3)
             keep = 1.0 - c.camera_forgetting
