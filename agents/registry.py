@@ -269,14 +269,20 @@ def check_policy_name(name: str) -> None:
         raise ValueError(f"unknown policy {name!r}: no such model file; {_choices()}")
 
 
+def _factory(name: str) -> PolicyFactory | None:
+    """The factory of a registered name or a ``module:attribute``; None for a model or checkpoint."""
+    factory = _FACTORIES.get(name)
+    if factory is None and is_entry_point(name):
+        factory = load_entry_point(name)
+    return factory
+
+
 def policy_env_kwargs(name: str) -> dict:
     """The env kwargs policy ``name`` needs (the evaluator builds its envs with them, under any
     the caller gives): a factory's ``env_kwargs`` attribute (``baseline-camera``: ``obs_mode``
     ``"camera"``), an SB3 model's saved ``obs_mode`` (its ``config.yaml``'s ``env_kwargs``), else none."""
     check_policy_name(name)
-    factory = _FACTORIES.get(name)
-    if factory is None and is_entry_point(name):
-        factory = load_entry_point(name)
+    factory = _factory(name)
     if factory is not None:
         return dict(getattr(factory, "env_kwargs", None) or {})
     if is_rllib_checkpoint(name):
@@ -295,9 +301,7 @@ def make_policy(name: str, env, **options):
     naming the option for one the policy does not take."""
     check_policy_name(name)
     options = {k: v for k, v in options.items() if v is not None}
-    factory = _FACTORIES.get(name)
-    if factory is None and is_entry_point(name):
-        factory = load_entry_point(name)
+    factory = _factory(name)
     if factory is not None:
         _check_options(name, factory, options)
         return factory(env, **options)

@@ -202,7 +202,7 @@ class CameraStream:
         ``max_hidden`` (its random numbers are drawn either way)."""
         scene, target = self.scene, world.berries[0]
         centre = world.fruit_shoulder_centre(0)
-        cam, pts = self.sight_points(world)
+        cam, pts = self.camera, centre + self._grid  # sight_points, without reading the centre twice
         hidden = world.count_blocked_lines(0, cam, pts, True, leave_filters=True) / len(pts)
         rho = self._rho
         self._z = rho * self._z + math.sqrt(1.0 - rho * rho) * self.rng.normal(0.0, 1.0, 4)
