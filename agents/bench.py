@@ -71,7 +71,7 @@ def _evaluate_all(names: list[str], episodes: int, seed: int, workers: int, ray:
     """Every bench row: each policy on each Pick env, paired with the controller's run."""
     results = []
     for env_id in PICK_ENVS:
-        baseline = None
+        baseline = camera = None
         for name in names:
             r = evaluate(name, env_id, episodes, seed, workers, progress=True, ray=ray)
             r["policy"] = Path(name).stem if name.endswith(".zip") else ORACLE_ROW if name == "oracle" else name
@@ -79,6 +79,10 @@ def _evaluate_all(names: list[str], episodes: int, seed: int, workers: int, ray:
                 baseline = r
             else:  # episode by episode against the controller's run on the same seeds
                 r["vs_baseline"] = paired_comparison(r["episodes_detail"], baseline["episodes_detail"])
+            if name == CAMERA_BASELINE:
+                camera = r
+            elif camera is not None and name != "baseline":  # and against the controller on the camera stream
+                r["vs_camera_baseline"] = paired_comparison(r["episodes_detail"], camera["episodes_detail"])
             results.append(r)
     return results
 
@@ -91,8 +95,9 @@ def _write(results, names, episodes, seed, workers, out, oracle, wall, ray) -> N
     header = (f"`{command}`: {episodes} episodes per env "
               f"and policy, seeds {seed}..{seed + episodes - 1} (held out from training), {wall:.0f} s wall time.\n\n")
     if len(names) > 1:  # the paired column is there
-        header += ("The last column compares each policy with the controller episode by episode, damage-free: "
-                   "+episodes only it picked / -episodes only the controller picked, and the exact McNemar "
+        header += ("The paired columns compare each policy with the controller (and, after it, with the "
+                   "controller on the camera stream, `baseline-camera`) episode by episode, damage-free: "
+                   "+episodes only it picked / -episodes only the other picked, and the exact McNemar "
                    "p-value of that split.\n\n")
     if oracle:
         header += (f"\"{ORACLE_ROW}\" is `baselines/oracle.py`, which reads the true poses of the target and its "

@@ -12,9 +12,12 @@ the same vectors, for RL fine-tuning).  DAgger round ``i``:
 
 1. run ``episodes_per_round`` training episodes (seeds ``seed + i x episodes_per_round`` ...),
    each step taking the teacher's action with probability ``beta_i = beta0 x beta_decay ^ i``
-   (a draw from the run's seeded generator) and the student's otherwise; label every step's
+   (a draw from the run's seeded generator) and the student's otherwise, the teacher's motion
+   commands with noise of std ``teacher_noise`` if set (:func:`collect`); label every step's
    student input with the teacher's action;
-2. add them to the data of all rounds and fit the student's deterministic action (the Gaussian's
+2. add them to the data of all rounds (after round 0, with ``standardise: true``, the default,
+   the student's inputs are standardised by that round's mean and spread per input, fixed from
+   then on: ``agents.standardise``) and fit the student's deterministic action (the Gaussian's
    mean) to the labels, ``epochs`` passes, Adam: the motion and servo commands by mean squared
    error, the cut command as the decision it is, by a logistic loss on its margin over the cut
    threshold (the student cuts when its command exceeds the threshold, as the env does).  The
@@ -50,6 +53,8 @@ from berry_env.tasks.base import CUT_THRESHOLD
 
 CUT_INDEX = 4
 """The cut command's index in a Pick action."""
+MOTION = slice(0, 3)
+"""The mount's velocity commands in a Pick action."""
 CUT_MARGIN_SCALE = 4.0
 """[-] the logistic loss's scale on the cut command's margin: ours, a command 0.5 past the
 threshold (0 or 1) costs softplus(-2), 0.13, where the squared error of a motion command 0.5 off
@@ -57,7 +62,7 @@ costs 0.25."""
 
 DISTILL_KEYS = {"env_id", "env_kwargs", "teacher", "teacher_options", "history", "net_arch", "seed", "eval_seed", "eval_episodes",
                 "rounds", "episodes_per_round", "beta0", "beta_decay", "epochs", "batch_size", "learning_rate",
-                "eval_workers", "cut_weight", "out_dir"}
+                "eval_workers", "cut_weight", "standardise", "teacher_noise", "out_dir"}
 REQUIRED = {"env_id", "teacher", "history", "rounds", "episodes_per_round"}
 
 
@@ -77,6 +82,8 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("learning_rate", 1e-3)
     cfg.setdefault("eval_workers", 2)
     cfg.setdefault("cut_weight", "balanced")
+    cfg.setdefault("standardise", True)
+    cfg.setdefault("teacher_noise", 0.0)
     cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
     for key in ("history", "rounds", "episodes_per_round", "epochs", "batch_size", "eval_episodes", "eval_workers"):
         if not (isinstance(cfg[key], int) and not isinstance(cfg[key], bool) and cfg[key] >= 1):
@@ -84,6 +91,11 @@ def load_config(path: str | Path) -> dict:
     weight = cfg["cut_weight"]
     if not (weight == "balanced" or (isinstance(weight, (int, float)) and not isinstance(weight, bool) and weight > 0)):
         raise ValueError(f"{path}: cut_weight must be 'balanced' or a number > 0, got {weight!r}")
+    noise = cfg["teacher_noise"]
+    if not (isinstance(noise, (int, float)) and not isinstance(noise, bool) and 0.0 <= noise <= 1.0):
+        raise ValueError(f"{path}: teacher_noise must lie in [0, 1], got {noise!r}")
+    if not isinstance(cfg["standardise"], bool):
+        raise ValueError(f"{path}: standardise must be true or false, got {cfg['standardise']!r}")
     for key in ("beta0", "beta_decay"):
         if not (isinstance(cfg[key], (int, float)) and 0.0 <= cfg[key] <= 1.0):
             raise ValueError(f"{path}: {key} must lie in [0, 1], got {cfg[key]!r}")
@@ -132,8 +144,13 @@ def _new_student(cfg: dict, env) -> "PPO":  # noqa: F821
     space = stacked_space(env.observation_space, cfg["history"])
     action_space = env.action_space
     venv = make_vec_env(lambda: _SpacesOnly(space, action_space), n_envs=1)
+    policy_kwargs = {"net_arch": list(cfg["net_arch"])}
+    if cfg.get("standardise", True):
+        from agents.standardise import StandardisingExtractor
+
+        policy_kwargs["features_extractor_class"] = StandardisingExtractor
     model = PPO("MlpPolicy", venv, seed=cfg["seed"], device="cpu", verbose=0, learning_rate=cfg["learning_rate"],
-                policy_kwargs={"net_arch": list(cfg["net_arch"])})
+                policy_kwargs=policy_kwargs)
     return model
 
 
@@ -152,9 +169,12 @@ class _SpacesOnly(gym.Env):
 
 
 def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float, rng: np.random.Generator,
-            bar=None) -> tuple[np.ndarray, np.ndarray, dict]:
+            bar=None, teacher_noise: float = 0.0) -> tuple[np.ndarray, np.ndarray, dict]:
     """DAgger's data from episodes of ``seeds``: (student inputs, teacher actions, stats).  Each step
-    the executed action is the teacher's with probability ``beta``, else the student's."""
+    the executed action is the teacher's with probability ``beta``, else the student's; an executed
+    teacher action's motion commands get Gaussian noise of std ``teacher_noise`` (clipped to the
+    action space; DART, Laskey et al. 2017: the teacher's own episodes then visit the states around
+    its path, where its labels say how to get back); the label is the teacher's action itself."""
     inputs, labels = [], []
     wins = steps = 0
     for s in seeds:
@@ -170,6 +190,9 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
             labels.append(label)
             if rng.random() < beta:
                 action = label
+                if teacher_noise > 0.0:
+                    action = label.copy()
+                    action[MOTION] = np.clip(action[MOTION] + rng.normal(0.0, teacher_noise, 3), -1.0, 1.0)
             else:
                 action, _ = student.inner.predict(x, deterministic=True)
             obs, _, terminated, truncated, info = env.step(action)
@@ -287,9 +310,13 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 beta = cfg["beta0"] * cfg["beta_decay"] ** i
                 n = cfg["episodes_per_round"]
                 seeds = list(range(cfg["seed"] + i * n, cfg["seed"] + (i + 1) * n))
-                x, y, stats = collect(env, teacher, student, seeds, beta, rng, bar)
+                x, y, stats = collect(env, teacher, student, seeds, beta, rng, bar, cfg["teacher_noise"])
                 inputs.extend(x)
                 labels.extend(y)
+                if i == 0 and cfg["standardise"]:  # the input statistics of the teacher's own episodes, then fixed
+                    from agents.standardise import set_statistics
+
+                    set_statistics(model.policy.features_extractor, np.array(inputs))
                 data_y = np.array(labels)
                 loss = fit(model, np.array(inputs), data_y, cfg["epochs"], cfg["batch_size"], rng,
                            cut_weight_of(data_y, cfg["cut_weight"]))

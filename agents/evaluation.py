@@ -205,15 +205,17 @@ def markdown_table(results: list[dict]) -> str:
         return "-" if stat["mean"] is None else f"{stat['mean']:.{digits}f} +/- {stat['std']:.{digits}f}"
 
     paired = any("vs_baseline" in r for r in results)
+    paired_camera = any("vs_camera_baseline" in r for r in results)
 
-    def vs(r):
-        c = r.get("vs_baseline")
+    def vs(r, key="vs_baseline"):
+        c = r.get(key)
         return "-" if c is None else f"+{c['only_policy']} / -{c['only_reference']} (p = {c['p_value']:.2g})"
 
     lines = [
         "| env | policy | episodes | success [95 % CI] | damage-free success | damage | wrong berries | stem length [mm] | time per berry [s] |"
-        + (" damage-free vs controller, paired |" if paired else ""),
-        "|---|---|---:|---|---:|---:|---:|---:|---:|" + ("---:|" if paired else ""),
+        + (" damage-free vs controller, paired |" if paired else "")
+        + (" vs baseline-camera, paired |" if paired_camera else ""),
+        "|---|---|---:|---|---:|---:|---:|---:|---:|" + ("---:|" if paired else "") + ("---:|" if paired_camera else ""),
     ]
     for r in results:
         lo, hi = r["success_ci95"]
@@ -221,6 +223,7 @@ def markdown_table(results: list[dict]) -> str:
             f"| {r['env_id']} | {r['policy']} | {r['episodes']} | {r['success_rate']:.1%} [{lo:.1%}, {hi:.1%}] "
             f"| {r['damage_free_success_rate']:.1%} | {r['damage_rate']:.1%} | {r['wrong_berry_rate']:.1%} "
             f"| {fmt(r['stem_length_mm'])} | {fmt(r['time_per_berry_s'], 2)} |" + (f" {vs(r)} |" if paired else "")
+            + (f" {vs(r, 'vs_camera_baseline')} |" if paired_camera else "")
         )
     return "\n".join(lines)
 

@@ -20,7 +20,8 @@ evaluates the actor with operations whose result IEEE 754 fixes and whose order 
 
 Supported: ``ActorCriticPolicy`` (PPO, A2C) with a diagonal Gaussian action distribution, and the
 actors of SAC, TQC (sb3-contrib) and TD3 / DDPG, each with a flattening features extractor (SB3's
-``MlpPolicy``) over a Box observation, Box actions, layers ``Linear``, ``ReLU``, ``Tanh``,
+``MlpPolicy``, or ``agents.standardise.StandardisingExtractor``: (x - mean) / std, elementwise in
+float64) over a Box observation, Box actions, layers ``Linear``, ``ReLU``, ``Tanh``,
 ``Identity``, ``Hardtanh``.  Anything else (CNN or dict features extractors, recurrent policies,
 gSDE, discrete actions, other activations) raises ``ValueError`` naming it; the caller can then
 keep torch's ``predict`` for that model.  The actions agree with torch's to float32 rounding
@@ -119,18 +120,29 @@ def _run_layers(layers: list[tuple], x: np.ndarray) -> np.ndarray:
             x = np.maximum(x, 0.0)
         elif kind == "tanh":
             x = portable_tanh(x)
+        elif kind == "standardise":  # (x - mean) / std, elementwise: exact IEEE operations
+            x = (x - layer[1]) / layer[2]
         else:  # hardtanh
             x = np.clip(x, layer[1], layer[2])
     return x
 
 
-def _check_features_extractor(extractor, where: str) -> None:
-    """ValueError unless ``extractor`` is SB3's ``FlattenExtractor`` (``MlpPolicy``'s)."""
+def _features_layers(extractor, where: str) -> list[tuple]:
+    """The layers of a features extractor: none for SB3's ``FlattenExtractor`` (``MlpPolicy``'s), a
+    ``("standardise", mean, std)`` step for ``agents.standardise.StandardisingExtractor``;
+    ValueError for any other."""
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
-    if type(extractor) is not FlattenExtractor:
-        raise ValueError(f"portable inference supports SB3's FlattenExtractor (MlpPolicy) only, not the "
-                         f"{type(extractor).__name__} features extractor of {where}; use the torch backend")
+    from agents.standardise import StandardisingExtractor
+
+    if type(extractor) is FlattenExtractor:
+        return []
+    if type(extractor) is StandardisingExtractor:
+        mean = extractor.mean.detach().cpu().numpy().astype(np.float64)
+        std = extractor.std.detach().cpu().numpy().astype(np.float64)
+        return [("standardise", mean, std)]
+    raise ValueError(f"portable inference supports SB3's FlattenExtractor (MlpPolicy) and StandardisingExtractor "
+                     f"only, not the {type(extractor).__name__} features extractor of {where}; use the torch backend")
 
 
 class PortablePolicy:
@@ -168,23 +180,23 @@ class PortablePolicy:
             if type(policy.action_dist) is not DiagGaussianDistribution:
                 raise ValueError(f"portable inference supports a diagonal Gaussian action distribution only, not "
                                  f"{type(policy.action_dist).__name__} ({name}); use the torch backend")
-            _check_features_extractor(policy.pi_features_extractor, name)
-            self.layers = (_layers_of(policy.mlp_extractor.policy_net, "mlp_extractor.policy_net")
+            self.layers = (_features_layers(policy.pi_features_extractor, name)
+                           + _layers_of(policy.mlp_extractor.policy_net, "mlp_extractor.policy_net")
                            + _layers_of(policy.action_net, "action_net"))
             self.squash = False
         elif hasattr(policy, "actor") and hasattr(policy.actor, "mu"):
             actor = policy.actor
-            _check_features_extractor(actor.features_extractor, f"{name}.actor")
+            features = _features_layers(actor.features_extractor, f"{name}.actor")
             if hasattr(actor, "latent_pi"):
                 # SAC / TQC Actor.forward: latent_pi, mu; SquashedDiagGaussian mode = tanh(mean)
                 if type(actor.action_dist) is not SquashedDiagGaussianDistribution:
                     raise ValueError(f"portable inference does not support the {type(actor.action_dist).__name__} "
                                      f"action distribution ({name}); use the torch backend")
-                self.layers = (_layers_of(actor.latent_pi, "actor.latent_pi") + _layers_of(actor.mu, "actor.mu")
+                self.layers = (features + _layers_of(actor.latent_pi, "actor.latent_pi") + _layers_of(actor.mu, "actor.mu")
                                + [("tanh",)])
             else:
                 # TD3 / DDPG Actor.forward: mu (an MLP ending in Tanh)
-                self.layers = _layers_of(actor.mu, "actor.mu")
+                self.layers = features + _layers_of(actor.mu, "actor.mu")
             self.squash = True
         else:
             raise ValueError(f"portable inference does not support the policy class {name}; use the torch backend")

@@ -20,6 +20,15 @@ pipe for ``worker_poll_s`` (default 2 ms) before they sleep on it
 env kwarg, say) stops the run with a ``WorkerEnvBuildError`` that gives the worker's own error.
 ``--resume CHECKPOINT.zip`` continues a run from a checkpoint.
 
+RL fine-tuning of a ``berry distill`` student: ``history: N`` wraps every env in Gymnasium's
+``FrameStackObservation(env, N, padding_type="reset")`` and ``FlattenObservation`` (the student's
+input, ``agents.distill.HistoryPolicy``); ``init_from: RUN/model.zip`` starts PPO from that
+student's weights (its network and input standardisation; the value network is new);
+``init_log_std`` sets the policy's log standard deviation, the exploration noise, at the start
+(the distilled student's is PPO's initial 0, a standard deviation of half the action range); and
+``value_warmup_steps`` keeps the policy's weights fixed for that many first steps, so that the
+new value network learns the student's returns before the policy follows its advantages.
+
 If a worker process dies during training (killed, out of memory, a segfault in the
 simulator, an exception in the env), SB3 only sees a broken pipe (``EOFError``,
 ``BrokenPipeError``, ``ConnectionResetError``); :func:`train` turns that into a
@@ -53,7 +62,8 @@ from berry_env.vector import DEFAULT_POLL_S, PIPE_ERRORS, check_poll_s
 TRAIN_KEYS = {
     "algo", "env_id", "env_kwargs", "n_envs", "vec_env", "seed", "eval_seed", "eval_episodes", "eval_freq",
     "total_timesteps", "checkpoint_freq", "residual", "residual_scale", "policy", "policy_kwargs", "hyperparams",
-    "out_dir", "device", "torch_threads", "worker_poll_s",
+    "out_dir", "device", "torch_threads", "worker_poll_s", "history", "init_from", "init_log_std",
+    "value_warmup_steps",
 }
 REQUIRED = {"algo", "env_id", "total_timesteps", "seed", "eval_seed"}
 
@@ -102,6 +112,14 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
     cfg.setdefault("device", "cpu")
     cfg.setdefault("worker_poll_s", DEFAULT_POLL_S)
+    for key in ("history", "value_warmup_steps"):
+        value = cfg.get(key)
+        if value is not None and not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+            raise ValueError(f"{path}: {key} must be a whole number >= 0, got {value!r}")
+    if cfg.get("init_from") is not None and cfg["algo"].lower() != "ppo":
+        raise ValueError(f"{path}: init_from (a berry distill student) needs algo: ppo, got {cfg['algo']!r}")
+    if cfg.get("init_log_std") is not None and not isinstance(cfg["init_log_std"], (int, float)):
+        raise ValueError(f"{path}: init_log_std must be a number, got {cfg['init_log_std']!r}")
     if cfg["vec_env"] not in ("subproc", "dummy"):
         raise ValueError(f"{path}: vec_env must be 'subproc' or 'dummy', got {cfg['vec_env']!r}")
     try:
@@ -111,13 +129,18 @@ def load_config(path: str | Path) -> dict:
     return cfg
 
 
-def make_env(env_id: str, env_kwargs: dict, residual: bool, residual_scale: float):
-    """One env, as a top-level function so that SubprocVecEnv workers can rebuild it."""
+def make_env(env_id: str, env_kwargs: dict, residual: bool, residual_scale: float, history: int | None = None):
+    """One env, as a top-level function so that SubprocVecEnv workers can rebuild it; with
+    ``history``, its last ``history`` observations flat (``agents.distill.HistoryPolicy``'s input)."""
     env = gym.make(env_id, **env_kwargs)
     if residual:
         from agents.residual import ResidualWrapper
 
         env = ResidualWrapper(env, residual_scale)
+    if history:
+        from gymnasium.wrappers import FlattenObservation, FrameStackObservation
+
+        env = FlattenObservation(FrameStackObservation(env, int(history), padding_type="reset"))
     return env
 
 
@@ -127,7 +150,8 @@ def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None, f
 
     from agents.vec_env import PollingSubprocVecEnv
 
-    fn = functools.partial(make_env, cfg["env_id"], cfg["env_kwargs"], cfg["residual"], cfg["residual_scale"])
+    fn = functools.partial(make_env, cfg["env_id"], cfg["env_kwargs"], cfg["residual"], cfg["residual_scale"],
+                           cfg.get("history"))
     cls, kwargs = DummyVecEnv, None
     if cfg["vec_env"] == "subproc" and (n_envs > 1 or force_subproc):
         cls, kwargs = PollingSubprocVecEnv, {"poll_s": cfg.get("worker_poll_s", DEFAULT_POLL_S)}
@@ -307,10 +331,14 @@ def train(cfg: dict, resume: str | None = None, progress_bar: bool = True, confi
     if resume:
         model = algo.load(resume, env=env, device=cfg["device"], tensorboard_log=str(out / "tb"))
         _load_replay_buffer(model, resume)
+    elif cfg.get("init_from"):
+        model = _from_student(cfg, algo, env, out)
     else:
         model = algo(cfg["policy"], env, seed=cfg["seed"], verbose=0, device=cfg["device"],
                      tensorboard_log=str(out / "tb"), policy_kwargs=cfg["policy_kwargs"] or None,
                      **cfg["hyperparams"])
+    if cfg.get("value_warmup_steps"):
+        callbacks = [actor_frozen_callback(int(cfg["value_warmup_steps"])), *(callbacks or [])]
     per_env = max(cfg["n_envs"], 1)
     # the progress bar as SB3 adds it for progress_bar=True (last), but here so it can be closed after a crash
     pbar = ProgressBarCallback() if progress_bar else None
@@ -342,6 +370,56 @@ def train(cfg: dict, resume: str | None = None, progress_bar: bool = True, confi
     env.close()
     eval_env.close()
     return out
+
+
+def _from_student(cfg: dict, algo, env, out: Path):
+    """A PPO model on ``env`` with the policy network (and input standardisation) of the distilled
+    student ``cfg["init_from"]``, its log standard deviation set to ``init_log_std`` if given."""
+    import torch
+
+    student = algo.load(cfg["init_from"], device=cfg["device"])
+    if student.observation_space != env.observation_space or student.action_space != env.action_space:
+        raise ValueError(f"init_from {cfg['init_from']}: the student's spaces {student.observation_space}, "
+                         f"{student.action_space} are not the env's {env.observation_space}, {env.action_space} "
+                         f"(history {cfg.get('history')!r} and env_kwargs {cfg['env_kwargs']!r} must be the student's)")
+    kwargs = dict(student.policy_kwargs)
+    kwargs.update(cfg["policy_kwargs"] or {})
+    model = algo(cfg["policy"], env, seed=cfg["seed"], verbose=0, device=cfg["device"],
+                 tensorboard_log=str(out / "tb"), policy_kwargs=kwargs, **cfg["hyperparams"])
+    state = student.policy.state_dict()
+    actor = {k: v for k, v in state.items() if not k.startswith(("mlp_extractor.value_net", "value_net"))}
+    missing, unexpected = model.policy.load_state_dict(actor, strict=False)
+    if unexpected or any(not k.startswith(("mlp_extractor.value_net", "value_net")) for k in missing):
+        raise ValueError(f"init_from {cfg['init_from']}: the student's policy does not fit the config's "
+                         f"(missing {missing}, unexpected {unexpected})")
+    if cfg.get("init_log_std") is not None:
+        with torch.no_grad():
+            model.policy.log_std.fill_(float(cfg["init_log_std"]))
+    return model
+
+
+def actor_frozen_callback(steps: int):
+    """An SB3 callback that keeps a PPO policy's own weights (policy network, action head, log
+    std) fixed until ``steps`` env steps are done: only the value network learns until then."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ActorFrozen(BaseCallback):
+        def _set_trainable(self) -> None:
+            policy, trainable = self.model.policy, self.model.num_timesteps >= steps
+            for parameter in (*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(),
+                              policy.log_std):
+                parameter.requires_grad_(trainable)
+
+        def _on_training_start(self) -> None:
+            self._set_trainable()
+
+        def _on_rollout_end(self) -> None:  # before the update that uses this rollout
+            self._set_trainable()
+
+        def _on_step(self) -> bool:
+            return True
+
+    return ActorFrozen()
 
 
 def ship(run_dir: Path, dest: Path, which: str = "best") -> Path:

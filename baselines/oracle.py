@@ -71,8 +71,23 @@ class OraclePolicy:
     """Scripted picking with privileged state; ``env`` is the (wrapped) env it acts in."""
 
     def __init__(self, env, stem_length: float = mm(10.0), margin: float = DEFAULT_MARGIN,
-                 hold_tolerance: float = _AT_HOLD, cut_tolerance: float = _TOLERANCE) -> None:
+                 hold_tolerance: float = _AT_HOLD, cut_tolerance: float = _TOLERANCE, target_error=None,
+                 realign_before_cut: bool = True, approach_on_first_look: bool = False) -> None:
+        """``target_error``: None, or a function of no arguments giving [m] (3 values, world frame)
+        an error in the oracle's knowledge of where the target is, added to its stop and its cut
+        aim at every step (sensing ablations: ``benchmarks/sensing_ablation.py``).
+        ``realign_before_cut``: with the fingers closed, cut only once back within
+        ``cut_tolerance`` of the aim (the default); False: cut as soon as they are closed and the
+        mount has settled (a decision that the closed fingers' own sensors can make: a student
+        distilled from the oracle cannot see where the peduncle is once they close).
+        ``approach_on_first_look``: place the stop below the target, where the fingers open, by
+        the camera's first look (the task's detection) instead of the target's true position (a
+        stop that a student can place from its own observation, whose displacement is from that
+        detection; its platform camera cannot see the target well while the gripper closes in)."""
         self.env = env
+        self.realign_before_cut = bool(realign_before_cut)
+        self.approach_on_first_look = bool(approach_on_first_look)
+        self.target_error = target_error
         self.stem_length = stem_length
         self.margin = margin
         self.hold_tolerance = hold_tolerance
@@ -93,7 +108,8 @@ class OraclePolicy:
         calyx, _ = w.fruit_pose(0)
         stem = w.stem_top(0) - calyx
         point = calyx + stem * (self.stem_length / pm.norm(stem))
-        return point - np.array([0.0, 0.0, w.geometry.cut_height])
+        aim = point - np.array([0.0, 0.0, w.geometry.cut_height])
+        return aim if self.target_error is None else aim + self.target_error()
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
         w = self.env.unwrapped.world
@@ -110,6 +126,10 @@ class OraclePolicy:
         if not self._opened:  # closed tips up to TIP_GAP below the target's tip, then open there
             calyx, _ = w.fruit_pose(0)
             stop = np.array([aim[0], aim[1], calyx[2] - spec.shape.length - TIP_GAP - g.closed_tip_height])
+            if self.target_error is not None:  # aim holds the error already; the stop's height too
+                stop[2] += self.target_error()[2]
+            if self.approach_on_first_look:  # the first look's error of the shoulder centre, now
+                stop = stop + (self.env.unwrapped.detection.shoulder_centre - w.fruit_shoulder_centre(0))
             err = stop - w.mount_position()
             action[:3] = self._velocity_command(err)
             there = pm.norm(err) < self.hold_tolerance
@@ -126,10 +146,12 @@ class OraclePolicy:
                 action[:3] = (0.0, 0.0, -_BACKOFF_SPEED)
                 action[3], action[4] = servo, -1.0
                 return action, state
-        aligned = pm.norm(err) < self.cut_tolerance and pm.norm(w.mount_velocity) < _SETTLED_SPEED
+        settled = pm.norm(w.mount_velocity) < _SETTLED_SPEED
+        aligned = pm.norm(err) < self.cut_tolerance and settled
         self._closing = self._closing or aligned
         action[3] = -1.0 if self._closing else servo
-        action[4] = 1.0 if (self._closing and aligned and w.servo_angle < _CLOSED) else -1.0
+        ready = aligned if self.realign_before_cut else settled
+        action[4] = 1.0 if (self._closing and ready and w.servo_angle < _CLOSED) else -1.0
         return action, state
 
     def _velocity_command(self, err: np.ndarray) -> np.ndarray:

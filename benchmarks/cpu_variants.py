@@ -57,8 +57,8 @@ def cases() -> list[dict]:
     """The episodes every variant runs: each id with seeded random actions that never cut (two
     seeds, ``MAX_STEPS`` steps of pushing through the plant) and with its scripted controller;
     each Pick id with the oracle; PickDense with each shipped policy (``agents/policies/*.zip``,
-    through the evaluator's default, CPU-independent inference) and with the depth and privileged
-    observations."""
+    through the evaluator's default, CPU-independent inference, on the observation its config
+    names) and with the depth, privileged and two-camera observations."""
     import berry_env
 
     out = []
@@ -68,11 +68,15 @@ def cases() -> list[dict]:
         out.append({"env_id": env_id, "policy": "baseline", "seed": 2, "env_kwargs": {}})
         if env_id in berry_env.PICK_ENV_IDS:
             out.append({"env_id": env_id, "policy": "oracle", "seed": 3, "env_kwargs": {}})
+    from agents.registry import policy_env_kwargs
+
     dense = "berry_env/PickDense-v0"
     for k, zip_path in enumerate(sorted((ROOT / "agents" / "policies").glob("*.zip"))):
-        out.append({"env_id": dense, "policy": f"agents/policies/{zip_path.name}", "seed": 6 + k, "env_kwargs": {}})
+        name = f"agents/policies/{zip_path.name}"  # on the observation its config names
+        out.append({"env_id": dense, "policy": name, "seed": 6 + k, "env_kwargs": policy_env_kwargs(name)})
     out.append({"env_id": dense, "policy": "random-no-cut", "seed": 4, "env_kwargs": {"obs_mode": "depth"}})
     out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "privileged"}})
+    out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "cameras"}})
     return out
 
 

@@ -4,8 +4,9 @@ stability of the berries under random actions.
 
     python benchmarks/env_speed.py [--env ID ...] [--steps 3000] [--resets 50] [--rounds 3] [--json out.json]
 
-PickDense-v0 (when measured) is measured in its default observation mode and with the camera
-stream (``obs_mode="camera"``), which re-detects the target every second step.
+PickDense-v0 (when measured) is measured in its default observation mode, with the camera
+stream (``obs_mode="camera"``), which re-detects the target every second step, and with both
+camera streams (``obs_mode="cameras"``: the container camera's too).
 
 Every env gets the same kind of load: uniformly random actions from a seeded
 action space, reset when an episode ends (resets counted in the step time, as
@@ -198,7 +199,8 @@ def main() -> None:
         print("panda-gym not installed: no reference row (pip install panda-gym)")
     configs = [(env_id, {}, cut) for env_id in args.env for cut in (True, False)]
     if "berry_env/PickDense-v0" in args.env:
-        configs += [("berry_env/PickDense-v0", {"obs_mode": "camera"}, cut) for cut in (True, False)]
+        configs += [("berry_env/PickDense-v0", {"obs_mode": mode}, cut) for mode in ("camera", "cameras")
+                    for cut in (True, False)]
     runs = {k: [] for k in range(len(configs))}
     panda_runs, panda_for = [], {k: [] for k in range(len(configs))}
     for r in range(args.rounds):

@@ -28,6 +28,12 @@ detected shoulder centre, world frame / 0.35 m, clipped to [-1, 1]), ``camera_di
 detected shoulder diameter / 60 mm), ``camera_hidden`` (the hidden fraction of the target in its
 image) and ``camera_age`` (time since its image was taken / 1 s, saturating at 1).
 
+``CONTAINER_CAMERA`` (appended after ``CAMERA`` by ``obs_mode="cameras"``, 6 values: the container
+camera's detection stream, ``berry_env.perception.camera_stream.ContainerCameraStream``), its fields
+``container_displacement``, ``container_diameter``, ``container_hidden``, ``container_age`` as
+``CAMERA``'s; before its first detection of an episode: displacement and diameter 0, hidden 1,
+age 1.
+
 ``HARVEST`` (appended by Harvest-v0): ``container_fill`` (berries / capacity, up to 2) and
 ``targets_left`` (fraction of the targets still to pick).
 """
@@ -78,6 +84,8 @@ PRIVILEGED = Layout((("target_offset", 3), ("target_diameter", 1), ("beam_distan
                      ("target_hangs", 1), ("target_in_ring", 1), ("target_damaged", 1), ("ring_crowd", 1)))
 CAMERA = Layout((("camera_displacement", 3), ("camera_diameter", 1), ("camera_hidden", 1), ("camera_age", 1)),
                 start=STATE.size, low=(-1.0, -1.0, -1.0, 0.0, 0.0, 0.0), high=(1.0, 1.0, 1.0, 1.0, 1.0, 1.0))
+CONTAINER_CAMERA = Layout((("container_displacement", 3), ("container_diameter", 1), ("container_hidden", 1),
+                           ("container_age", 1)), start=CAMERA.stop, low=CAMERA.low, high=CAMERA.high)
 HARVEST = Layout((("container_fill", 1), ("targets_left", 1)), start=STATE.size, low=(0.0, 0.0), high=(2.0, 1.0))
 
 DEFAULT_OBS_SIZE = STATE.size
@@ -86,6 +94,8 @@ PRIVILEGED_EXTRA = PRIVILEGED.size
 """[-] values ``obs_mode="privileged"`` appends (20)."""
 CAMERA_OBS_SIZE = CAMERA.stop
 """[-] length of ``obs_mode="camera"``'s observation vector (19)."""
+CAMERAS_OBS_SIZE = CONTAINER_CAMERA.stop
+"""[-] length of ``obs_mode="cameras"``'s observation vector (25)."""
 HARVEST_OBS_SIZE = HARVEST.stop
 """[-] length of Harvest-v0's observation vector (15)."""
 
@@ -144,19 +154,31 @@ def encode_camera(out: np.ndarray, displacement, diameter: float, hidden: float,
     return np.minimum(np.maximum(out, CAMERA.low), CAMERA.high, out=out)
 
 
+def _decode_stream(obs, layout: Layout, prefix: str, mode: str) -> dict:
+    """A detection stream's values of an observation in SI units (``layout``'s fields, named
+    ``<prefix>_displacement`` and so on); ValueError naming ``mode`` if ``obs`` is too short."""
+    o = np.asarray(obs, dtype=np.float64)
+    if o.shape[-1] < layout.stop:
+        raise ValueError(f"an obs_mode={mode!r} observation has {layout.stop} values, got shape {o.shape}")
+    return {
+        "displacement": o[layout[f"{prefix}_displacement"]] * DISPLACEMENT_SCALE,
+        "diameter": float(o[layout[f"{prefix}_diameter"]][0]) * DIAMETER_SCALE,
+        "hidden": float(o[layout[f"{prefix}_hidden"]][0]),
+        "age": float(o[layout[f"{prefix}_age"]][0]) * CAMERA_AGE_SCALE,
+    }
+
+
+def decode_container_camera(obs) -> dict:
+    """The container camera's values of an ``obs_mode="cameras"`` observation in SI units, with
+    the keys of :func:`decode_camera`."""
+    return _decode_stream(obs, CONTAINER_CAMERA, "container", "cameras")
+
+
 def decode_camera(obs) -> dict:
     """The camera stream's values of an ``obs_mode="camera"`` observation in SI units:
     ``displacement`` (3, [m]: gripper origin minus the latest detected shoulder centre),
     ``diameter`` [m], ``hidden`` [-] and ``age`` [s] (both saturate at their bounds)."""
-    o = np.asarray(obs, dtype=np.float64)
-    if o.shape[-1] < CAMERA.stop:
-        raise ValueError(f"an obs_mode='camera' observation has {CAMERA.stop} values, got shape {o.shape}")
-    return {
-        "displacement": o[CAMERA["camera_displacement"]] * DISPLACEMENT_SCALE,
-        "diameter": float(o[CAMERA["camera_diameter"]][0]) * DIAMETER_SCALE,
-        "hidden": float(o[CAMERA["camera_hidden"]][0]),
-        "age": float(o[CAMERA["camera_age"]][0]) * CAMERA_AGE_SCALE,
-    }
+    return _decode_stream(obs, CAMERA, "camera", "camera")
 
 
 def decode_observation(obs, ir_spec: IRSensorSpec | None = None, geometry: GripperGeometry = DEFAULT_GEOMETRY) -> dict:
@@ -178,7 +200,7 @@ def decode_observation(obs, ir_spec: IRSensorSpec | None = None, geometry: Gripp
     }
 
 
-__all__ = ["BEAM_SCALE", "CAMERA", "CAMERA_AGE_SCALE", "CAMERA_OBS_SIZE", "CROWD_SCALE", "DEFAULT_OBS_SIZE",
-           "DIAMETER_SCALE", "DISPLACEMENT_SCALE", "HARVEST", "HARVEST_OBS_SIZE", "Layout", "PRIVILEGED",
-           "PRIVILEGED_EXTRA", "STATE", "decode_camera", "decode_observation", "encode_camera", "encode_privileged",
-           "encode_state", "state_bounds"]
+__all__ = ["BEAM_SCALE", "CAMERA", "CAMERAS_OBS_SIZE", "CAMERA_AGE_SCALE", "CAMERA_OBS_SIZE", "CONTAINER_CAMERA",
+           "CROWD_SCALE", "DEFAULT_OBS_SIZE", "DIAMETER_SCALE", "DISPLACEMENT_SCALE", "HARVEST", "HARVEST_OBS_SIZE",
+           "Layout", "PRIVILEGED", "PRIVILEGED_EXTRA", "STATE", "decode_camera", "decode_container_camera",
+           "decode_observation", "encode_camera", "encode_privileged", "encode_state", "state_bounds"]

@@ -313,7 +313,18 @@ def test_bench_reduced_writes_table_and_plot(tmp_path):
     without = run(episodes=1, seed=2_000_000, workers=1, out=tmp_path / "no_oracle", policies=[], oracle=False)
     assert [r["policy"] for r in without] == ["baseline"] * 3
     assert "oracle (privileged)" not in (tmp_path / "no_oracle" / "bench.md").read_text()
-    assert "last column" not in (tmp_path / "no_oracle" / "bench.md").read_text()  # no paired column to explain
+    assert "paired columns" not in (tmp_path / "no_oracle" / "bench.md").read_text()  # no paired column to explain
+    assert "vs baseline-camera" not in table  # no camera controller in the run, no column for it
+    # with the controller on the camera stream in the bench, the rows after it are compared with it too
+    camera = run(episodes=2, seed=2_000_000, workers=1, out=tmp_path / "camera", policies=["baseline-camera"])
+    assert [r["policy"] for r in camera] == ["baseline", "baseline-camera", "oracle (privileged)"] * 3
+    assert "vs baseline-camera, paired" in (tmp_path / "camera" / "bench.md").read_text()
+    for base, cam, oracle in zip(camera[::3], camera[1::3], camera[2::3]):
+        assert "vs_camera_baseline" not in base and "vs_camera_baseline" not in cam
+        c = oracle["vs_camera_baseline"]
+        wins = sum(e["damage_free_success"] for e in oracle["episodes_detail"])
+        cam_wins = sum(e["damage_free_success"] for e in cam["episodes_detail"])
+        assert c["only_policy"] - c["only_reference"] == wins - cam_wins
 
 
 def test_paired_comparison_counts_discordant_episodes_and_gives_the_exact_mcnemar_p():
@@ -342,12 +353,14 @@ def test_make_policy_rejects_unknown():
         make_policy("nope", env)
 
 
-@pytest.mark.parametrize("name, picks", [("ppo_dense_residual", 4), ("tqc_dense_residual", 4)])
+@pytest.mark.parametrize("name, picks", [("ppo_dense_residual", 4), ("tqc_dense_residual", 4),
+                                         ("ppo_dense_privileged", 8), ("student_dense_cameras", 5)])
 def test_shipped_dense_policy_on_fixed_seeds(name, picks):
-    """A shipped PickDense policy, on 10 fixed held-out seeds (2,100,000+), picks exactly ``picks``
-    without damage, as measured on the code as committed (the paper's controller: 4 on the same
-    seeds).  Episodes are the same bits on every CPU (``tests/test_cpu_independence.py``), so any
-    other count means the policy, its inference or the env changed."""
+    """A shipped PickDense policy, on 10 fixed held-out seeds (2,100,000+), on the observation its
+    config names, picks exactly ``picks`` without damage, as measured on the code as committed (on
+    the same seeds the paper's controller picks 4, the controller on the camera stream 6, the
+    oracle 7).  Episodes are the same bits on every CPU (``tests/test_cpu_independence.py``), so
+    any other count means the policy, its inference or the env changed."""
     policy = ROOT / "agents" / "policies" / f"{name}.zip"
     result = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1)
     assert sum(e["damage_free_success"] for e in result["episodes_detail"]) == picks

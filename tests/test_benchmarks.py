@@ -22,11 +22,12 @@ def test_env_speed_measures_every_id_in_rounds(tmp_path):
 
     text, figures = _run("env_speed.py", "--steps", "40", "--resets", "2", "--rounds", "2", tmp_path=tmp_path)
     measured = {r["env_id"] for r in figures["rows"]}
-    assert set(berry_env.ENV_IDS) | {"berry_env/PickDense-v0 obs_mode=camera"} <= measured
+    assert set(berry_env.ENV_IDS) | {"berry_env/PickDense-v0 obs_mode=camera",
+                                     "berry_env/PickDense-v0 obs_mode=cameras"} <= measured
     for r in figures["rows"]:
-        # Panda runs again before each berry row (two per id, and two for PickDense with the camera
-        # stream: with and without the cut) in each round
-        runs = 2 * 2 * (len(berry_env.ENV_IDS) + 1) if r["env_id"].startswith("Panda") else 2
+        # Panda runs again before each berry row (two per id, and two each for PickDense with the
+        # camera stream and with both cameras: with and without the cut) in each round
+        runs = 2 * 2 * (len(berry_env.ENV_IDS) + 2) if r["env_id"].startswith("Panda") else 2
         if not r["env_id"].startswith("Panda") and "vs_panda_rounds" in r:
             assert len(r["vs_panda_rounds"]) == 2
         assert len(r["steps_per_s_rounds"]) == runs and r["steps_per_s"] > 0 and r["reset_ms"] > 0

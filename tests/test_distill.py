@@ -104,6 +104,8 @@ def test_config_errors_name_the_key(tmp_path):
         distill.load_config(_config(tmp_path, history=0))
     with pytest.raises(ValueError, match=r"beta_decay must lie in \[0, 1\], got 1.5"):
         distill.load_config(_config(tmp_path, beta_decay=1.5))
+    with pytest.raises(ValueError, match="standardise must be true or false, got 'yes'"):
+        distill.load_config(_config(tmp_path, standardise="yes"))
 
 
 def test_the_cut_steps_weight():
@@ -117,9 +119,73 @@ def test_the_cut_steps_weight():
 def test_teacher_options_reach_the_oracle(tmp_path):
     env = gym.make(ENV)
     try:
-        teacher = make_policy("oracle", env, hold_tolerance=0.01, cut_tolerance=0.004)
+        teacher = make_policy("oracle", env, hold_tolerance=0.01, cut_tolerance=0.004, realign_before_cut=False)
         assert teacher.hold_tolerance == 0.01 and teacher.cut_tolerance == 0.004
+        assert teacher.realign_before_cut is False and make_policy("oracle", env).realign_before_cut is True
     finally:
         env.close()
     with pytest.raises(ValueError, match="cut_weight must be 'balanced' or a number > 0, got 0"):
         distill.load_config(_config(tmp_path, cut_weight=0))
+
+
+def test_the_student_standardises_its_inputs_by_the_teachers_first_round(tmp_path):
+    """After round 0 the student's extractor holds that round's input mean and spread; later rounds
+    keep them; the saved student carries them and its portable actions are its torch actions."""
+    from stable_baselines3 import PPO
+
+    from agents.portable_policy import PortablePolicy
+    from agents.standardise import MIN_STD, StandardisingExtractor
+
+    cfg = distill.load_config(_config(tmp_path, rounds=1))
+    run = distill.distill(cfg, progress_bar=False, log=lambda *_: None)
+    round0 = PPO.load(run / "round_0" / "model.zip", device="cpu")
+    extractor = round0.policy.features_extractor
+    assert isinstance(extractor, StandardisingExtractor)
+    inputs = np.load(run / "data.npz")["inputs"]
+    assert np.allclose(extractor.mean.numpy(), inputs.mean(axis=0), atol=1e-5)
+    assert np.allclose(extractor.std.numpy(), np.maximum(inputs.std(axis=0), MIN_STD), rtol=1e-4)
+    distill.distill(cfg | {"rounds": 2}, resume=run, progress_bar=False, log=lambda *_: None)
+    round1 = PPO.load(run / "round_1" / "model.zip", device="cpu")
+    assert np.array_equal(round1.policy.features_extractor.mean.numpy(), extractor.mean.numpy())
+    x = inputs[:20]
+    want = round1.predict(x, deterministic=True)[0]
+    assert np.abs(PortablePolicy(round1).predict(x)[0] - want).max() <= 1e-5
+    plain = distill._new_student(cfg | {"standardise": False}, gym.make(ENV, obs_mode="camera"))
+    assert not isinstance(plain.policy.features_extractor, StandardisingExtractor)
+
+
+def test_the_oracles_target_error_shifts_its_aim_and_none_leaves_its_episode_alone():
+    from agents.evaluation import run_episode
+    from baselines.oracle import OraclePolicy
+
+    env = gym.make(ENV)
+    try:
+        plain = run_episode(env, OraclePolicy(env), 5)
+        zero = run_episode(env, OraclePolicy(env, target_error=lambda: np.zeros(3)), 5)
+        assert zero["episode_hash"] == plain["episode_hash"]
+        shift = np.array([0.004, -0.002, 0.001])
+        env.reset(seed=5)
+        exact, shifted = OraclePolicy(env), OraclePolicy(env, target_error=lambda: shift)
+        assert np.array_equal(shifted.cut_aim(), exact.cut_aim() + shift)
+        moved = run_episode(env, OraclePolicy(env, target_error=lambda: np.array([0.03, 0.0, 0.0])), 5)
+        assert moved["episode_hash"] != plain["episode_hash"]
+    finally:
+        env.close()
+
+
+def test_teacher_noise_moves_the_rollouts_reproducibly(tmp_path):
+    """DART: with ``teacher_noise`` the teacher's executed motion is perturbed, so its episode
+    visits other states; the same generator state gives the same data."""
+    env = gym.make(ENV, obs_mode="camera")
+    teacher = make_policy("oracle", env)
+    student = distill.HistoryPolicy(None, 1)
+    clean_x, clean_y, _ = distill.collect(env, teacher, student, [30], 1.0, np.random.default_rng(0))
+    noisy_x, noisy_y, _ = distill.collect(env, teacher, student, [30], 1.0, np.random.default_rng(0), teacher_noise=0.3)
+    n = min(len(clean_x), len(noisy_x))
+    assert not np.array_equal(clean_x[:n], noisy_x[:n])  # the noise took the episode elsewhere
+    again_x, again_y, _ = distill.collect(env, teacher, student, [30], 1.0, np.random.default_rng(0), teacher_noise=0.3)
+    assert np.array_equal(again_x, noisy_x) and np.array_equal(again_y, noisy_y)
+    assert np.all(np.abs(noisy_y) <= 1.0)
+    env.close()
+    with pytest.raises(ValueError, match="teacher_noise must lie in \\[0, 1\\], got 2"):
+        distill.load_config(_config(tmp_path, teacher_noise=2))

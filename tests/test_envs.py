@@ -39,7 +39,7 @@ def _step_some(env, n, seed=3):
             env.reset()
 
 
-@pytest.mark.parametrize("obs_mode", ["default", "privileged", "depth", "camera"])
+@pytest.mark.parametrize("obs_mode", ["default", "privileged", "depth", "camera", "cameras"])
 def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id, obs_mode, make_env):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 

@@ -133,9 +133,11 @@ def _policies():
     from stable_baselines3.td3.policies import TD3Policy
     from torch import nn
 
+    from agents.standardise import StandardisingExtractor, set_statistics
+
     obs, act = _box_spaces()
     lr = lambda _: 3e-4
-    return {
+    kinds = {
         "ppo_tanh": ActorCriticPolicy(obs, act, lr, net_arch=[16, 16], ortho_init=False),
         "a2c_relu_split": ActorCriticPolicy(obs, act, lr, net_arch={"pi": [32], "vf": [8]}, activation_fn=nn.ReLU,
                                             ortho_init=False),
@@ -143,6 +145,18 @@ def _policies():
         "tqc": TQCPolicy(obs, act, lr, net_arch=[16, 16]),
         "td3": TD3Policy(obs, act, lr, net_arch=[16, 16]),
     }
+    standardised = {
+        "ppo_standardised": ActorCriticPolicy(obs, act, lr, net_arch=[16, 16], ortho_init=False,
+                                              features_extractor_class=StandardisingExtractor),
+        "sac_standardised": SACPolicy(obs, act, lr, net_arch=[16, 16], features_extractor_class=StandardisingExtractor),
+    }
+    data = np.random.default_rng(5).normal([0.3, -0.2, 0.0, 1.0, 0.01, 0.0, 0.5], [1.5, 2.0, 2.5, 1.5, 2.0, 1.5, 2.0],
+                                           size=(200, 7))
+    for policy in standardised.values():  # inputs kept of the raw ones' size: a small spread scales up torch's float32 rounding
+        extractors = {id(m): m for m in policy.modules() if isinstance(m, StandardisingExtractor)}
+        for extractor in extractors.values():
+            set_statistics(extractor, data)
+    return {**kinds, **standardised}
 
 
 def test_each_supported_policy_kind_agrees_with_torch():
@@ -203,3 +217,27 @@ def test_make_policy_is_portable_by_default_and_torch_on_request(monkeypatch):
             make_policy(path, env, backend="jax")
     finally:
         env.close()
+
+
+def test_the_standardising_extractor_uses_the_datas_mean_and_spread_floored_and_saves_them(tmp_path):
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.standardise import MIN_STD, StandardisingExtractor, set_statistics
+
+    obs, act = _box_spaces()
+    env = gym.make("Pendulum-v1")
+    model = PPO("MlpPolicy", env, policy_kwargs={"features_extractor_class": StandardisingExtractor}, device="cpu")
+    data = np.random.default_rng(1).normal([1.0, -2.0, 0.5], [0.2, 3.0, 0.0], size=(500, 3))
+    mean, std = set_statistics(model.policy.features_extractor, data)
+    assert np.allclose(mean, data.mean(axis=0), atol=1e-6) and np.allclose(std[:2], data.std(axis=0)[:2], rtol=1e-6)
+    assert std[2] == np.float32(MIN_STD)  # a constant input is divided by the floor, not by zero
+    x = torch.as_tensor(data[:4], dtype=torch.float32)
+    assert torch.allclose(model.policy.features_extractor(x), (x - torch.as_tensor(mean)) / torch.as_tensor(std))
+    model.save(tmp_path / "m.zip")
+    loaded = PPO.load(tmp_path / "m.zip", device="cpu")
+    assert np.array_equal(loaded.policy.features_extractor.mean.numpy(), mean)
+    assert np.array_equal(loaded.policy.features_extractor.std.numpy(), std)
+    want = loaded.predict(data[:50], deterministic=True)[0]
+    got = PortablePolicy(loaded).predict(data[:50])[0]
+    assert np.abs(got.astype(np.float64) - want).max() <= TOLERANCE

@@ -7,10 +7,11 @@ subclass names its task class, its default scene and its observation modes; rese
 the same for all:
 
 * ``reset``: check the options, seed ``np_random``, draw the scene, ``world.reset``, the task's
-  ``reset`` (detections, the gripper's start, the sunlight), the camera stream's start
-  (``obs_mode="camera"``, on a child generator of ``np_random``), one IR sample;
-* ``step``: check the action, the task's ``act``, one IR sample, the camera stream's images
-  (``obs_mode="camera"``), the task's ``evaluate``.
+  ``reset`` (detections, the gripper's start, the sunlight), the camera streams' start
+  (``obs_mode="camera"``: the platform camera's, on a child generator of ``np_random``;
+  ``"cameras"``: the container camera's too, on a second child), one IR sample;
+* ``step``: check the action, the task's ``act``, one IR sample, the camera streams' images,
+  the task's ``evaluate``.
 
 The observation is ``berry_env.observation``'s layout, relative to the task's current
 detection, with the task's extra values appended.
@@ -34,7 +35,8 @@ from berry_env import portable_math as pm
 from berry_env import observation as obsmod
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import cable_length
-from berry_env.perception.camera_stream import CameraStream, CameraStreamSpec
+from berry_env.perception.camera_stream import (CameraStream, CameraStreamSpec, ContainerCameraStream,
+                                                container_camera_position)
 from berry_env.perception.ir_array import IRSensorArray
 from berry_env.perception.ir_sensor import IRSensorSpec
 from berry_env.sim.scene import sample_scene, scene_capacity
@@ -42,7 +44,7 @@ from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 from berry_env.sim.world import BerryWorld
 from berry_env.tasks.pick import RewardWeights, inside_ring_all
 
-OBS_MODES = ("default", "privileged", "depth", "camera")
+OBS_MODES = ("default", "privileged", "depth", "camera", "cameras")
 REWARD_TYPES = ("dense", "sparse")
 DEPTH_FAR = 0.30
 """[m] the depth image's far plane (255 = this far or farther)."""
@@ -225,8 +227,10 @@ class BerryEnv(gym.Env, EzPickle):
             rate_hz=sensor_cfg["camera_rate_hz"], latency_s=sensor_cfg["camera_latency_s"],
             correlation_time_s=sensor_cfg["camera_correlation_time_s"], max_hidden=sensor_cfg["camera_max_hidden"],
         )
-        self.camera_stream = CameraStream(camera_spec, self.dt) if obs_mode == "camera" else None
-        """The platform camera's detection stream (``obs_mode="camera"``), else None."""
+        self.camera_stream = CameraStream(camera_spec, self.dt) if obs_mode in ("camera", "cameras") else None
+        """The platform camera's detection stream (``obs_mode="camera"`` and ``"cameras"``), else None."""
+        self.container_stream = ContainerCameraStream(camera_spec, self.dt) if obs_mode == "cameras" else None
+        """The container camera's detection stream (``obs_mode="cameras"``), else None."""
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.dt}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.task.action_size,), dtype=np.float32)
         low, high = obsmod.state_bounds(geometry)
@@ -247,6 +251,10 @@ class BerryEnv(gym.Env, EzPickle):
         elif obs_mode == "camera":
             self.observation_space = spaces.Box(np.concatenate([low, obsmod.CAMERA.low]),
                                                 np.concatenate([high, obsmod.CAMERA.high]), dtype=np.float32)
+        elif obs_mode == "cameras":
+            self.observation_space = spaces.Box(
+                np.concatenate([low, obsmod.CAMERA.low, obsmod.CONTAINER_CAMERA.low]),
+                np.concatenate([high, obsmod.CAMERA.high, obsmod.CONTAINER_CAMERA.high]), dtype=np.float32)
         elif obs_mode == "depth":
             self.observation_space = spaces.Dict({
                 "state": state_space,
@@ -266,8 +274,11 @@ class BerryEnv(gym.Env, EzPickle):
         scene = sample_scene(episode_cfg, self.np_random)
         self.world.reset(scene, punnet=self.task.punnet, capacity=scene_capacity(episode_cfg))
         self.task.reset(self.world, self.ir_sensors, self.np_random)
-        if self.camera_stream is not None:  # a child generator: np_random's own draws stay those of the default mode
-            self.camera_stream.reset(self.world, scene, self.task.detection, self.np_random.spawn(1)[0])
+        if self.camera_stream is not None:  # child generators: np_random's own draws stay those of the default mode
+            children = self.np_random.spawn(1 if self.container_stream is None else 2)  # the first: "camera"'s
+            self.camera_stream.reset(self.world, scene, self.task.detection, children[0])
+            if self.container_stream is not None:
+                self.container_stream.reset(self.world, scene, None, children[1])
         self._episode_over = False
         self._sample_ir()
         return self.observation(), self.task.reset_info(self.world)
@@ -280,6 +291,8 @@ class BerryEnv(gym.Env, EzPickle):
         self._sample_ir()
         if self.camera_stream is not None:
             self.camera_stream.step(self.world)
+        if self.container_stream is not None:
+            self.container_stream.step(self.world)
         reward, terminated, info = self.task.evaluate(self.world)
         self._episode_over = terminated
         return self.observation(), float(reward), bool(terminated), False, info
@@ -308,6 +321,8 @@ class BerryEnv(gym.Env, EzPickle):
             return {"state": state, "depth": self._depth_image()}
         if self.obs_mode == "camera":
             return np.concatenate([state, self._camera_values()]).astype(np.float32)
+        if self.obs_mode == "cameras":
+            return np.concatenate([state, self._camera_values(), self._container_values()]).astype(np.float32)
         return state
 
     def render(self):
@@ -399,10 +414,18 @@ class BerryEnv(gym.Env, EzPickle):
         return obsmod.encode_camera(np.empty(obsmod.CAMERA.size), w.mount_position() - latest.shoulder_centre,
                                     latest.shoulder_diameter, latest.hidden, stream.age(w.sim_time))
 
+    def _container_values(self) -> np.ndarray:
+        stream, w = self.container_stream, self.world
+        latest = stream.latest
+        if latest is None:  # no detection yet: no offset, no size, all hidden, saturated age
+            return obsmod.encode_camera(np.empty(obsmod.CONTAINER_CAMERA.size), np.zeros(3), 0.0, 1.0, math.inf)
+        return obsmod.encode_camera(np.empty(obsmod.CONTAINER_CAMERA.size), w.mount_position() - latest.shoulder_centre,
+                                    latest.shoulder_diameter, latest.hidden, stream.age(w.sim_time))
+
     def _depth_image(self) -> np.ndarray:
         w, g = self.world, self.geometry
         c = w.image_client()
-        eye = w.mount_position() + np.array([0.0, 0.0, -g.container_height + 0.01])
+        eye = container_camera_position(w.mount_position(), g)
         view = c.computeViewMatrix(eye.tolist(), (eye + np.array([0.0, 0.0, 1.0])).tolist(), [0, 1, 0])
         near = 0.01
         proj = c.computeProjectionMatrixFOV(60.0, 1.0, near, DEPTH_FAR)

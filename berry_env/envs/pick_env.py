@@ -48,6 +48,9 @@ fingers under ``"depth"`` (uint8, 1 x 48 x 48, 0-255 for 0-0.3 m).
 displacement from the latest reported detection of the target (3, / 0.35 m), its detected
 diameter (/ 60 mm), its hidden fraction and its age (/ 1 s, saturating at 1).  The first 13
 values are the default observation, bit for bit.
+``obs_mode="cameras"``, ``Box(float32, (25,))``, appends the same 6 values of the container
+camera's stream after those (``ContainerCameraStream``; ``berry_env.observation.CONTAINER_CAMERA``:
+0, 0, 0, 0, 1, 1 before its first detection).  The first 19 values are ``"camera"``'s, bit for bit.
 """
 
 from __future__ import annotations

@@ -1,5 +1,7 @@
-"""The platform camera's detection stream: the target re-detected while the gripper works
-(``obs_mode="camera"`` of the Pick envs).
+"""The cameras' detection streams: the target re-detected while the gripper works, by the
+platform camera (``obs_mode="camera"`` of the Pick envs) and, with ``obs_mode="cameras"``, also by
+a camera at the bottom of the gripper's container looking up through the fingers
+(:class:`ContainerCameraStream`, below).
 
 The paper's robot carries an RGB-D camera on its platform (Fig. 8) and looks once, before the
 approach (``berry_env.perception.camera.detect``).  The stream keeps looking: the camera stays
@@ -38,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from berry_env import portable_math as pm
 from berry_env.perception.camera import CAMERA_OFFSET, Detection, sight_lines
 
 STREAM_SIGHT_ROWS = 4
@@ -200,9 +203,14 @@ class CameraStream:
     def _image(self, world) -> StreamDetection | None:
         """The detection in an image taken now, or None when the target is hidden above
         ``max_hidden`` (its random numbers are drawn either way)."""
-        scene, target = self.scene, world.berries[0]
         centre = world.fruit_shoulder_centre(0)
-        cam, pts = self.camera, centre + self._grid  # sight_points, without reading the centre twice
+        return self._detection(world, centre, self.camera, centre + self._grid)  # sight_points, reading the centre once
+
+    def _detection(self, world, centre: np.ndarray, cam: np.ndarray, pts: np.ndarray) -> StreamDetection | None:
+        """The detection of the target, whose shoulder centre is ``centre`` [m] now, in an image
+        from ``cam`` [m] along sight lines to ``pts`` [m]; None when it is hidden above
+        ``max_hidden`` (4 normal draws either way)."""
+        scene, target = self.scene, world.berries[0]
         hidden = world.count_blocked_lines(0, cam, pts, True, leave_filters=True) / len(pts)
         rho = self._rho
         self._z = rho * self._z + math.sqrt(1.0 - rho * rho) * self.rng.normal(0.0, 1.0, 4)
@@ -217,4 +225,88 @@ class CameraStream:
                                hidden, float(world.sim_time))
 
 
-__all__ = ["STREAM_SIGHT_COLUMNS", "STREAM_SIGHT_INSET", "STREAM_SIGHT_ROWS", "CameraStream", "CameraStreamSpec", "StreamDetection"]
+CONTAINER_CAMERA_LIFT = 0.01
+"""[m] the container camera's height above the container's floor, on the gripper's axis, looking
+up (+z) through the container, the cutter's plane and the fingers.  Ours: the paper names a
+bottom-view camera for the shoulder diameter (Sec. IV, Fig. 11(b)) without placing it; the axis
+through the ring and the cutter is the berry's way in and stays clear, so a camera at its foot
+sees up it, and 10 mm keeps a board camera clear of the trapdoor's sponge.  ``obs_mode="depth"``'s image is taken from here too."""
+
+CONTAINER_SIGHT_SPREAD = 0.6
+"""[-] the container camera's sight lines aim at a grid of ``STREAM_SIGHT_ROWS`` x
+``STREAM_SIGHT_COLUMNS`` points across the target, in its plane normal to its axis halfway
+from the shoulder to the tip, spanning this share of its radius there each way from the axis.
+Ours: inside the target (so a line that reaches it ends in it) over most of what a camera
+below it sees of it."""
+
+
+def container_camera_position(mount_position: np.ndarray, geometry) -> np.ndarray:
+    """[m] the container camera's position for a gripper origin at ``mount_position`` [m]."""
+    return mount_position + np.array([0.0, 0.0, -geometry.container_height + CONTAINER_CAMERA_LIFT])
+
+
+def underside_points(calyx: np.ndarray, axis: np.ndarray, shape) -> np.ndarray:
+    """[m] the container camera's sight-line targets inside a berry with calyx ``calyx`` [m], unit
+    axis ``axis`` (calyx to tip) and ``shape``: a ``STREAM_SIGHT_ROWS`` x ``STREAM_SIGHT_COLUMNS``
+    grid in the plane normal to the axis halfway from the shoulder to the tip, spanning
+    ``CONTAINER_SIGHT_SPREAD`` of the berry's radius there each way."""
+    depth = shape.shoulder_depth + 0.5 * (shape.length - shape.shoulder_depth)
+    radius = float(shape.radius_at_depth(depth))
+    helper = np.array([0.0, 1.0, 0.0]) if abs(axis[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = np.cross(axis, helper)
+    e1 = e1 / pm.norm(e1)
+    e2 = np.cross(axis, e1)
+    u = np.linspace(-CONTAINER_SIGHT_SPREAD, CONTAINER_SIGHT_SPREAD, STREAM_SIGHT_COLUMNS) * radius
+    v = np.linspace(-CONTAINER_SIGHT_SPREAD, CONTAINER_SIGHT_SPREAD, STREAM_SIGHT_ROWS) * radius
+    centre = calyx + axis * depth
+    return (centre + v[:, None, None] * e1 + u[None, :, None] * e2).reshape(-1, 3)
+
+
+class ContainerCameraStream(CameraStream):
+    """The target's detection stream from a camera on the gripper's axis at the bottom of its
+    container, looking up (``obs_mode="cameras"``, beside the platform camera's stream).
+
+    It moves with the gripper: each image is taken from ``container_camera_position`` now, along
+    sight lines to ``underside_points`` of the target now.  While the fingers are closed they
+    meet above it and hide the target (no detection); opened, they leave the view up through the
+    ring, where neighbours pushed aside or swallowed, leaves and the target's own swing decide
+    what shows.  Rate, latency, correlation time and dropout are the platform stream's
+    (``CameraStreamSpec``), and so is the error model, ``detection_sigma +
+    detection_occlusion_sigma x hidden`` per axis (the scene config's values): ours, because the
+    same detector runs on its images; at a fifth of the platform camera's range a pixel covers
+    a fifth as much of the berry, so this errs on the side of a worse sensor.  The error process
+    starts from a draw of its stationary law (it has no first look to continue), and until its
+    first detection is reported the stream has none (``latest`` is None)."""
+
+    def reset(self, world, scene, first_look: Detection | None, rng: np.random.Generator) -> None:
+        """Start an episode: a new error state (4 normal draws from ``rng``), no detection yet
+        (``first_look`` is not used: this camera did not take it)."""
+        self.rng = rng
+        self.scene = scene
+        self.geometry = world.geometry
+        self._z = rng.normal(0.0, 1.0, 4)
+        self._rho = math.exp(-self.period_steps * self.control_period / self.spec.correlation_time_s)
+        self._pending = []
+        self._step = 0
+        self.latest = None
+        self.images, self.dropped, self.last_hidden = 0, 0, 1.0
+
+    def sight_points(self, world) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's position [m] now and the points [m] its sight lines aim at now."""
+        calyx, axis, _ = world.fruit_states()
+        return (container_camera_position(world.mount_position(), self.geometry),
+                underside_points(calyx[0], axis[0], world.berries[0].spec.shape))
+
+    def age(self, sim_time: float) -> float:
+        """[s] time since the latest reported detection's image was taken; infinite before the
+        first (the observation saturates it)."""
+        return math.inf if self.latest is None else float(sim_time - self.latest.image_time)
+
+    def _image(self, world) -> StreamDetection | None:
+        cam, pts = self.sight_points(world)
+        return self._detection(world, world.fruit_shoulder_centre(0), cam, pts)
+
+
+__all__ = ["CONTAINER_CAMERA_LIFT", "CONTAINER_SIGHT_SPREAD", "STREAM_SIGHT_COLUMNS", "STREAM_SIGHT_INSET",
+           "STREAM_SIGHT_ROWS", "CameraStream", "CameraStreamSpec", "ContainerCameraStream", "StreamDetection",
+           "container_camera_position", "underside_points"]

@@ -1,0 +1,30 @@
+algo: ppo
+checkpoint_freq: 50000
+device: cpu
+env_id: berry_env/PickDense-v0
+env_kwargs:
+  obs_mode: cameras
+eval_episodes: 20
+eval_freq: 20000
+eval_seed: 900000
+history: 8
+hyperparams:
+  batch_size: 256
+  clip_range: 0.1
+  ent_coef: 0.0
+  gamma: 0.99
+  learning_rate: 0.0001
+  n_steps: 1024
+init_from: runs/dagger_dense_cameras/best/model.zip
+init_log_std: -2.0
+n_envs: 2
+out_dir: runs/ppo_dense_cameras_finetune
+policy: MlpPolicy
+policy_kwargs: {}
+residual: false
+residual_scale: 0.5
+seed: 1000
+total_timesteps: 200000
+value_warmup_steps: 20480
+vec_env: subproc
+worker_poll_s: 0.002
