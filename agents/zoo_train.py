@@ -62,6 +62,10 @@ def _python_dict(kwargs: dict) -> str:
 def zoo_hyperparams(cfg: dict) -> dict:
     """rl-zoo3's hyperparameters for one env (an entry of its hyperparameters file) that train as the
     ``berry train`` config ``cfg`` (as :func:`agents.train.load_config` returns it) does."""
+    student = sorted(k for k in ("init_from", "history", "init_log_std", "value_warmup_steps") if cfg.get(k) is not None)
+    if student:
+        raise ValueError(f"{student}: rl-zoo3 cannot fine-tune a berry distill student (its weights, input "
+                         "history and frozen warm-up); train this config with berry train")
     clash = sorted(_ZOO_KEYS & set(cfg["hyperparams"]))
     if clash:
         raise ValueError(f"hyperparams {clash} are not keyword arguments of the algorithm "

@@ -57,6 +57,47 @@ def test_training_smoke_saves_loads_evaluates_and_resumes(tmp_path):
     assert PPO.load(resumed / "model.zip").num_timesteps >= before + 1024
 
 
+def test_fine_tuning_starts_from_the_student_and_keeps_its_actor_through_the_warm_up(tmp_path):
+    """``init_from`` + ``history``: PPO on the student's stacked input starts from its actor (and
+    input standardisation), with ``init_log_std``; while ``value_warmup_steps`` last only the value
+    network learns; the run's model loads as a policy on its last ``history`` observations."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents import distill
+    from agents.registry import make_policy
+    from agents.train import load_config, train
+
+    dcfg = {"env_id": "berry_env/PickIsolated-v0", "env_kwargs": {"obs_mode": "camera"}, "teacher": "oracle",
+            "history": 3, "net_arch": [16, 16], "rounds": 1, "episodes_per_round": 2, "eval_episodes": 1,
+            "eval_workers": 1, "epochs": 2, "seed": 7, "out_dir": str(tmp_path / "student")}
+    (tmp_path / "d.yaml").write_text(yaml.safe_dump(dcfg))
+    student_dir = distill.distill(distill.load_config(tmp_path / "d.yaml"), progress_bar=False, log=lambda *_: None)
+    student = PPO.load(student_dir / "model.zip", device="cpu")
+    path = _smoke_config(tmp_path, env_kwargs={"obs_mode": "camera"}, residual=False, n_envs=1, vec_env="dummy",
+                         history=3, init_from=str(student_dir / "model.zip"), init_log_std=-2.0,
+                         value_warmup_steps=1024, total_timesteps=512, eval_freq=10_000, checkpoint_freq=10_000,
+                         policy_kwargs={}, hyperparams={"n_steps": 128, "batch_size": 64, "n_epochs": 2})
+    run = train(load_config(path), progress_bar=False)
+    tuned = PPO.load(run / "model.zip", device="cpu")
+    before, after = student.policy.state_dict(), tuned.policy.state_dict()
+    for key, value in before.items():
+        if key.startswith(("mlp_extractor.policy_net", "action_net", "features_extractor")):
+            assert torch.equal(after[key], value), key  # frozen through the warm-up; the statistics kept
+    assert torch.all(after["log_std"] == -2.0)
+    assert tuned._n_updates >= 4 * 2  # 4 rollouts of 128 steps, 2 epochs each: the value network was trained
+    env = gym.make("berry_env/PickIsolated-v0", obs_mode="camera")
+    try:
+        policy = make_policy(str(run / "model.zip"), env)
+        assert policy.history == 3
+        obs, _ = env.reset(seed=0)
+        assert env.action_space.contains(policy.predict(obs)[0])
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="init_from .* needs algo: ppo"):
+        load_config(_smoke_config(tmp_path, algo="sac", init_from="x.zip"))
+
+
 def test_off_policy_training_smoke_with_the_tqc_config(tmp_path):
     """The TQC config (sb3-contrib) trains, saves, loads as TQC and evaluates (cut down: a few hundred
     steps on PickIsolated-v0)."""
@@ -132,7 +173,9 @@ def test_residual_wrapper_and_agent_act_alike():
         env.step(np.array([np.nan, 0, 0]))
 
 
-TRAIN_CONFIGS = sorted((ROOT / "configs" / "train").glob("*.yaml"))
+TRAIN_CONFIGS = sorted(p for p in (ROOT / "configs" / "train").glob("*.yaml") if "init_from" not in p.read_text())
+"""The train configs rl-zoo3 can run (not those that fine-tune a distilled student)."""
+FINETUNE_CONFIGS = sorted(p for p in (ROOT / "configs" / "train").glob("*.yaml") if "init_from" in p.read_text())
 
 
 def _zoo_cmd(train_config, *args):
@@ -194,6 +237,16 @@ def test_rl_zoo3_reads_the_hyperparameters_of_the_train_config(path, monkeypatch
         monkeypatch, tmp_path, ["--train-config", str(path), "--env", "berry_env/PickCluster-v0"])
     other.pop("policy_kwargs", None)
     assert env_id == "berry_env/PickCluster-v0" and other == expected
+
+
+@pytest.mark.parametrize("path", FINETUNE_CONFIGS, ids=[p.stem for p in FINETUNE_CONFIGS])
+def test_zoo_train_refuses_a_config_that_fine_tunes_a_student(path):
+    from agents.train import load_config
+    from agents.zoo_train import zoo_hyperparams
+
+    with pytest.raises(ValueError, match=r"\['history', 'init_from', 'init_log_std', 'value_warmup_steps'\]: "
+                                         "rl-zoo3 cannot fine-tune a berry distill student"):
+        zoo_hyperparams(load_config(path))
 
 
 def test_rl_zoo3_builds_the_tqc_of_the_train_config(monkeypatch, tmp_path):
