@@ -409,17 +409,18 @@ class BerryEnv(gym.Env, EzPickle):
         return np.clip(extra, -1.0, 1.0).astype(np.float32)
 
     def _camera_values(self) -> np.ndarray:
-        stream, w = self.camera_stream, self.world
-        latest = stream.latest
-        return obsmod.encode_camera(np.empty(obsmod.CAMERA.size), w.mount_position() - latest.shoulder_centre,
-                                    latest.shoulder_diameter, latest.hidden, stream.age(w.sim_time))
+        return self._stream_values(self.camera_stream)
 
     def _container_values(self) -> np.ndarray:
-        stream, w = self.container_stream, self.world
-        latest = stream.latest
-        if latest is None:  # no detection yet: no offset, no size, all hidden, saturated age
-            return obsmod.encode_camera(np.empty(obsmod.CONTAINER_CAMERA.size), np.zeros(3), 0.0, 1.0, math.inf)
-        return obsmod.encode_camera(np.empty(obsmod.CONTAINER_CAMERA.size), w.mount_position() - latest.shoulder_centre,
+        return self._stream_values(self.container_stream)
+
+    def _stream_values(self, stream) -> np.ndarray:
+        """A detection stream's 6 observation values (``obsmod.encode_camera``); before its first
+        detection: no offset, no size, all hidden, saturated age."""
+        w, latest = self.world, stream.latest
+        if latest is None:
+            return obsmod.encode_camera(np.empty(obsmod.CAMERA.size), np.zeros(3), 0.0, 1.0, math.inf)
+        return obsmod.encode_camera(np.empty(obsmod.CAMERA.size), w.mount_position() - latest.shoulder_centre,
                                     latest.shoulder_diameter, latest.hidden, stream.age(w.sim_time))
 
     def _depth_image(self) -> np.ndarray:

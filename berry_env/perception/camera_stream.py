@@ -171,13 +171,18 @@ class CameraStream:
             self._z[:3] = (first_look.shoulder_centre - true_centre) / sigma
         if d_sigma > 0.0:
             self._z[3] = (first_look.shoulder_diameter - true_diameter) / d_sigma
-        self._rho = math.exp(-self.period_steps * self.control_period / self.spec.correlation_time_s)
-        self._pending: list[tuple[int, StreamDetection | None]] = []
-        self._step = 0
+        self._start_clock()
         self.latest = StreamDetection(np.array(first_look.shoulder_centre, dtype=np.float64),
                                       float(first_look.shoulder_diameter), float(first_look.occlusion),
                                       float(world.sim_time))
         self.images, self.dropped, self.last_hidden = 1, 0, float(first_look.occlusion)
+
+    def _start_clock(self) -> None:
+        """An episode's image clock: no step yet, no detection pending, and the error process's
+        correlation from one image to the next."""
+        self._rho = math.exp(-self.period_steps * self.control_period / self.spec.correlation_time_s)
+        self._pending: list[tuple[int, StreamDetection | None]] = []
+        self._step = 0
 
     def step(self, world) -> None:
         """After one control period: take an image if one is due, then report every detection
@@ -285,9 +290,7 @@ class ContainerCameraStream(CameraStream):
         self.scene = scene
         self.geometry = world.geometry
         self._z = rng.normal(0.0, 1.0, 4)
-        self._rho = math.exp(-self.period_steps * self.control_period / self.spec.correlation_time_s)
-        self._pending = []
-        self._step = 0
+        self._start_clock()
         self.latest = None
         self.images, self.dropped, self.last_hidden = 0, 0, 1.0
 
