@@ -10,8 +10,9 @@ are enough (:class:`HistoryPolicy`, which ``berry eval`` wraps around it; Gymnas
 ``FrameStackObservation(env, history, padding_type="reset")`` then ``FlattenObservation`` give
 the same vectors, for RL fine-tuning).  DAgger round ``i``:
 
-1. run ``episodes_per_round`` training episodes (seeds ``seed + i x episodes_per_round`` ...),
-   each step taking the teacher's action with probability ``beta_i = beta0 x beta_decay ^ i``
+1. run ``episodes_per_round`` training episodes (seeds ``seed + i x episodes_per_round`` ...,
+   in the envs of ``train_env_ids`` in turn: by default ``env_id`` alone, the held-out env), each
+   step taking the teacher's action with probability ``beta_i = beta0 x beta_decay ^ i``
    (a draw from the run's seeded generator) and the student's otherwise, the teacher's motion
    commands with noise of std ``teacher_noise`` if set (:func:`collect`); label every step's
    student input with the teacher's action;
@@ -62,7 +63,7 @@ costs 0.25."""
 
 DISTILL_KEYS = {"env_id", "env_kwargs", "teacher", "teacher_options", "history", "net_arch", "seed", "eval_seed", "eval_episodes",
                 "rounds", "episodes_per_round", "beta0", "beta_decay", "epochs", "batch_size", "learning_rate",
-                "eval_workers", "cut_weight", "standardise", "teacher_noise", "out_dir"}
+                "eval_workers", "cut_weight", "standardise", "teacher_noise", "train_env_ids", "out_dir"}
 REQUIRED = {"env_id", "teacher", "history", "rounds", "episodes_per_round"}
 
 
@@ -85,6 +86,13 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("standardise", True)
     cfg.setdefault("teacher_noise", 0.0)
     cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
+    cfg.setdefault("train_env_ids", [cfg["env_id"]])
+    ids = cfg["train_env_ids"]
+    if not (isinstance(ids, list) and ids and all(isinstance(e, str) for e in ids)):
+        raise ValueError(f"{path}: train_env_ids must be a non-empty list of env ids, got {ids!r}")
+    unknown = [e for e in ids if e not in gym.registry]
+    if unknown:
+        raise ValueError(f"{path}: train_env_ids {unknown} are not registered env ids")
     for key in ("history", "rounds", "episodes_per_round", "epochs", "batch_size", "eval_episodes", "eval_workers"):
         if not (isinstance(cfg[key], int) and not isinstance(cfg[key], bool) and cfg[key] >= 1):
             raise ValueError(f"{path}: {key} must be a whole number >= 1, got {cfg[key]!r}")
@@ -170,14 +178,20 @@ class _SpacesOnly(gym.Env):
 
 def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float, rng: np.random.Generator,
             bar=None, teacher_noise: float = 0.0) -> tuple[np.ndarray, np.ndarray, dict]:
-    """DAgger's data from episodes of ``seeds``: (student inputs, teacher actions, stats).  Each step
+    """DAgger's data from episodes of ``seeds``: (student inputs, teacher actions, stats).  ``env``
+    and ``teacher`` are one env and its teacher, or equal-length lists of envs and their teachers,
+    the episode of ``seeds[k]`` then run in the ``k mod n``-th (scenes taken in turn).  Each step
     the executed action is the teacher's with probability ``beta``, else the student's; an executed
     teacher action's motion commands get Gaussian noise of std ``teacher_noise`` (clipped to the
     action space; DART, Laskey et al. 2017: the teacher's own episodes then visit the states around
     its path, where its labels say how to get back); the label is the teacher's action itself."""
     inputs, labels = [], []
     wins = steps = 0
-    for s in seeds:
+    envs, teachers = (env, teacher) if isinstance(env, (list, tuple)) else ([env], [teacher])
+    if len(envs) != len(teachers):
+        raise ValueError(f"collect: {len(envs)} envs but {len(teachers)} teachers")
+    for k, s in enumerate(seeds):
+        env, teacher = envs[k % len(envs)], teachers[k % len(envs)]
         obs, _ = env.reset(seed=s)
         if hasattr(teacher, "reset"):
             teacher.reset(0)
@@ -274,8 +288,10 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
     out = Path(resume or cfg["out_dir"])
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
-    env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
-    teacher = make_policy(cfg["teacher"], env, **dict(cfg["teacher_options"]))
+    train_ids = cfg.get("train_env_ids") or [cfg["env_id"]]
+    envs = [gym.make(env_id, **cfg["env_kwargs"]) for env_id in train_ids]
+    teachers = [make_policy(cfg["teacher"], e, **dict(cfg["teacher_options"])) for e in envs]
+    env = envs[0]
     state_file = out / "state.json"
     if resume is not None and state_file.is_file():
         state = json.loads(state_file.read_text())
@@ -310,7 +326,7 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 beta = cfg["beta0"] * cfg["beta_decay"] ** i
                 n = cfg["episodes_per_round"]
                 seeds = list(range(cfg["seed"] + i * n, cfg["seed"] + (i + 1) * n))
-                x, y, stats = collect(env, teacher, student, seeds, beta, rng, bar, cfg["teacher_noise"])
+                x, y, stats = collect(envs, teachers, student, seeds, beta, rng, bar, cfg["teacher_noise"])
                 inputs.extend(x)
                 labels.extend(y)
                 if i == 0 and cfg["standardise"]:  # the input statistics of the teacher's own episodes, then fixed
@@ -342,7 +358,8 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
         if bar is not None:
             bar.close()
         writer.close()
-        env.close()
+        for e in envs:
+            e.close()
     save_student(model, cfg, out)
     return out
 

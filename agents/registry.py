@@ -134,7 +134,8 @@ camera_baseline_policy.env_kwargs = {"obs_mode": "camera"}
 
 def oracle_policy(env, stem_length: float | None = None, margin: float | None = None,
                   hold_tolerance: float | None = None, cut_tolerance: float | None = None,
-                  realign_before_cut: bool | None = None, approach_on_first_look: bool | None = None):
+                  realign_before_cut: bool | None = None, approach_on_first_look: bool | None = None,
+                  target_from: str | None = None):
     """The privileged scripted reference, ``baselines.oracle.OraclePolicy``; options (SI units)
     given as None keep its defaults."""
     from baselines.oracle import OraclePolicy
@@ -142,7 +143,7 @@ def oracle_policy(env, stem_length: float | None = None, margin: float | None = 
     options = {k: v for k, v in (("stem_length", stem_length), ("margin", margin),
                                  ("hold_tolerance", hold_tolerance), ("cut_tolerance", cut_tolerance),
                                  ("realign_before_cut", realign_before_cut),
-                                 ("approach_on_first_look", approach_on_first_look))
+                                 ("approach_on_first_look", approach_on_first_look), ("target_from", target_from))
                if v is not None}
     return OraclePolicy(env, **options)
 

@@ -65,6 +65,35 @@ Ours: without it, such targets were carried up to 140 mm and the gripper wedged 
 limit.  Over 200 PickDense episodes (seeds 4,000,000+, with ``RISE_LATERAL``) no back-off
 and back-offs at 20, 30, 40 and 60 mm gave 178, 185, 182, 185 and 178 damage-free picks."""
 _BACKOFF_SPEED = 0.5  # [-] the descent while backing off, as a fraction of the search speed (ours)
+RECENT_DETECTION = 0.3
+"""[s] with ``target_from="cameras"``, a container-camera detection at most this old is used, else
+the platform camera's latest.  Ours: the streams' default error correlation time
+(``CameraStreamSpec.correlation_time_s``, 0.3 s), beyond which an old detection's error says little
+about the present one; set before any run on it.  With it the distillation teacher
+(``configs/distill/dagger_dense_cameras_aimed.yaml``'s options) picks 90 of 100 PickDense episodes
+without damage (seeds 3,000,000+, ``python benchmarks/sensing_ablation.py``, "both cameras")."""
+TARGET_SOURCES = ("truth", "cameras")
+"""Where the oracle takes the target's position from (its ``target_from`` option)."""
+
+
+def _with_both_cameras(env):
+    """``env.unwrapped``, checked to carry both detection streams (``obs_mode="cameras"``)."""
+    base = env.unwrapped
+    if getattr(base, "container_stream", None) is None:
+        raise ValueError("target_from='cameras' needs an env with obs_mode='cameras', got obs_mode="
+                         f"{getattr(base, 'obs_mode', None)!r}")
+    return base
+
+
+def camera_target_error(env) -> np.ndarray:
+    """[m] (3 values, world frame) the cameras' error of the target's shoulder centre now: the
+    container camera's latest detection if it is at most ``RECENT_DETECTION`` old, else the
+    platform camera's latest, minus the true centre (an env with ``obs_mode="cameras"``)."""
+    base = _with_both_cameras(env)
+    w, container = base.world, base.container_stream
+    if container.latest is not None and container.age(w.sim_time) <= RECENT_DETECTION + 1e-9:
+        return container.latest.shoulder_centre - w.fruit_shoulder_centre(0)
+    return base.camera_stream.latest.shoulder_centre - w.fruit_shoulder_centre(0)
 
 
 class OraclePolicy:
@@ -72,7 +101,8 @@ class OraclePolicy:
 
     def __init__(self, env, stem_length: float = mm(10.0), margin: float = DEFAULT_MARGIN,
                  hold_tolerance: float = _AT_HOLD, cut_tolerance: float = _TOLERANCE, target_error=None,
-                 realign_before_cut: bool = True, approach_on_first_look: bool = False) -> None:
+                 realign_before_cut: bool = True, approach_on_first_look: bool = False,
+                 target_from: str = "truth") -> None:
         """``target_error``: None, or a function of no arguments giving [m] (3 values, world frame)
         an error in the oracle's knowledge of where the target is, added to its stop and its cut
         aim at every step (sensing ablations: ``benchmarks/sensing_ablation.py``).
@@ -83,7 +113,19 @@ class OraclePolicy:
         ``approach_on_first_look``: place the stop below the target, where the fingers open, by
         the camera's first look (the task's detection) instead of the target's true position (a
         stop that a student can place from its own observation, whose displacement is from that
-        detection; its platform camera cannot see the target well while the gripper closes in)."""
+        detection; its platform camera cannot see the target well while the gripper closes in).
+        ``target_from``: ``"truth"`` (the default) or ``"cameras"``: the stop and the cut aim
+        placed by where the two detection streams of ``obs_mode="cameras"`` put the target
+        (:func:`camera_target_error`), a teacher whose aim a student with those cameras can see;
+        the peduncle's lean and the target's lift still come from the simulator."""
+        if target_from not in TARGET_SOURCES:
+            raise ValueError(f"target_from must be one of {TARGET_SOURCES}, got {target_from!r}")
+        if target_from == "cameras" and target_error is not None:
+            raise ValueError("target_from='cameras' sets the target error itself; pass target_error=None")
+        if target_from == "cameras":
+            _with_both_cameras(env)  # or a clear error now
+            target_error = lambda: camera_target_error(env)  # noqa: E731
+        self.target_from = target_from
         self.env = env
         self.realign_before_cut = bool(realign_before_cut)
         self.approach_on_first_look = bool(approach_on_first_look)

@@ -32,6 +32,7 @@ import numpy as np
 import berry_env  # noqa: F401
 from agents.evaluation import paired_comparison, run_episode, split_seeds
 from agents.stats import wilson_interval
+from baselines.oracle import RECENT_DETECTION, camera_target_error
 from berry_env import portable_math as pm
 from berry_env.config import load_yaml
 from berry_env.units import mm
@@ -43,11 +44,11 @@ VARIANTS = (("exact position", None), ("fixed error, sigma 1 mm", mm(1.0)), ("fi
             ("camera stream's latest detection until the fingers open, then exact", "camera-then-exact"),
             ("exact until the fingers open, then the camera stream's latest detection", "exact-then-camera"),
             ("both cameras: the container camera's detection where it has one from the last 0.3 s, else the "
-             "platform camera's", "cameras"))
+             "platform camera's (the teacher option target_from: cameras)", "cameras"))
 FUSION_POWER = 2.0
 """[-] a detection's weight in the fused variant, (1 - hidden fraction) ^ this: the weighting of
 ``baseline-camera`` (``camera_weight_power`` in configs/baseline.yaml)."""
-OLD_DETECTION = 0.3  # [s] a detection older than this counts as stale in the statistics (ours: the stream's correlation time)
+OLD_DETECTION = RECENT_DETECTION  # [s] a detection older than this counts as stale in the statistics
 
 
 class TargetError:
@@ -74,11 +75,8 @@ class TargetError:
             self._fused_time, self._sum, self._weight = None, np.zeros(3), 0.0
         if self.kind == "camera":
             return self.camera_error()
-        if self.kind == "cameras":
-            container = self.env.unwrapped.container_stream
-            if container.latest is not None and container.age(w.sim_time) <= OLD_DETECTION + 1e-9:
-                return container.latest.shoulder_centre - w.fruit_shoulder_centre(0)
-            return self.camera_error()
+        if self.kind == "cameras":  # the teacher option target_from="cameras"
+            return camera_target_error(self.env)
         if self.kind in ("camera-then-exact", "exact-then-camera"):
             use_camera = self.oracle._opened == (self.kind == "exact-then-camera")
             return self.camera_error() if use_camera else np.zeros(3)

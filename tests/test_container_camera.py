@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import berry_env  # noqa: F401
-from berry_env.observation import CAMERA, CAMERAS_OBS_SIZE, CONTAINER_CAMERA, decode_container_camera
+from berry_env.observation import CAMERA, CAMERAS_OBS_SIZE, CONTAINER_CAMERA, decode_camera, decode_container_camera
 from berry_env.perception.camera_stream import (CONTAINER_CAMERA_LIFT, container_camera_position,
                                                 underside_points)
 
@@ -143,3 +143,34 @@ def test_deterministic_own_random_numbers_and_the_camera_mode_left_alone():
     assert u.container_stream.rng is not u.camera_stream.rng
     assert u.container_stream.rng.bit_generator.state != u.camera_stream.rng.bit_generator.state
     env.close()
+
+
+def test_the_oracle_aimed_by_the_cameras_aims_where_the_observation_says():
+    """``target_from="cameras"``: at every step the target position the oracle aims by is the one
+    the observation's streams give (the container camera's recent detection, else the platform
+    camera's), so a student with that observation can see the teacher's aim; any other obs_mode
+    is refused, naming it."""
+    from baselines.oracle import RECENT_DETECTION, OraclePolicy, camera_target_error
+
+    env = make("berry_env/PickDense-v0")
+    obs, _ = env.reset(seed=12)
+    u = env.unwrapped
+    oracle = OraclePolicy(env, target_from="cameras")
+    used = set()
+    for _ in range(80):
+        container, platform = decode_container_camera(obs), u.camera_stream
+        recent = u.container_stream.latest is not None and u.container_stream.age(u.world.sim_time) <= RECENT_DETECTION + 1e-9
+        seen = container if recent else decode_camera(obs)
+        used.add("container" if recent else "platform")
+        aimed = u.world.fruit_shoulder_centre(0) + camera_target_error(env)
+        np.testing.assert_allclose(aimed, u.world.mount_position() - seen["displacement"], atol=2e-6)
+        assert platform.latest is not None
+        obs, _, terminated, truncated, _ = env.step(oracle.predict(obs)[0])
+        if terminated or truncated:
+            break
+    assert used == {"container", "platform"}
+    env.close()
+    with pytest.raises(ValueError, match="obs_mode='camera'"):
+        OraclePolicy(gym.make("berry_env/PickDense-v0", obs_mode="camera"), target_from="cameras")
+    with pytest.raises(ValueError, match="'eyes'"):
+        OraclePolicy(env, target_from="eyes")

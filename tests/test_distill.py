@@ -97,6 +97,24 @@ def test_with_beta_one_the_rollouts_are_the_teachers_and_every_step_is_labelled(
     env.close()
 
 
+def test_training_episodes_take_the_train_env_ids_in_turn():
+    """With two envs and their teachers the episodes alternate: seed 20 in the first, 21 in the
+    second, each the same steps as that env alone gives."""
+    dense = "berry_env/PickDense-v0"
+    envs = [gym.make(ENV, obs_mode="camera"), gym.make(dense, obs_mode="camera")]
+    teachers = [make_policy("oracle", e) for e in envs]
+    student = distill.HistoryPolicy(None, 2)
+    x, y, stats = distill.collect(envs, teachers, student, [20, 21], 1.0, np.random.default_rng(0))
+    first, _, one = distill.collect(envs[0], teachers[0], student, [20], 1.0, np.random.default_rng(0))
+    second, _, two = distill.collect(envs[1], teachers[1], student, [21], 1.0, np.random.default_rng(0))
+    assert stats["steps"] == one["steps"] + two["steps"]
+    assert np.array_equal(x, np.concatenate([first, second]))
+    with pytest.raises(ValueError, match="2 envs but 1 teachers"):
+        distill.collect(envs, teachers[:1], student, [20], 1.0, np.random.default_rng(0))
+    for e in envs:
+        e.close()
+
+
 def test_config_errors_name_the_key(tmp_path):
     with pytest.raises(ValueError, match=r"unknown key\(s\) \['round'\]"):
         distill.load_config(_config(tmp_path, round=3))
@@ -106,6 +124,9 @@ def test_config_errors_name_the_key(tmp_path):
         distill.load_config(_config(tmp_path, beta_decay=1.5))
     with pytest.raises(ValueError, match="standardise must be true or false, got 'yes'"):
         distill.load_config(_config(tmp_path, standardise="yes"))
+    with pytest.raises(ValueError, match=r"train_env_ids \['berry_env/Nope-v0'\] are not registered"):
+        distill.load_config(_config(tmp_path, train_env_ids=[ENV, "berry_env/Nope-v0"]))
+    assert distill.load_config(_config(tmp_path))["train_env_ids"] == [ENV]
 
 
 def test_the_cut_steps_weight():

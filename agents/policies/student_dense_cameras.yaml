@@ -1,30 +1,30 @@
 algo: ppo
-checkpoint_freq: 50000
-device: cpu
+batch_size: 512
+beta0: 1.0
+beta_decay: 0.5
+cut_weight: 10
 env_id: berry_env/PickDense-v0
 env_kwargs:
   obs_mode: cameras
-eval_episodes: 20
-eval_freq: 20000
+episodes_per_round: 200
+epochs: 50
+eval_episodes: 50
 eval_seed: 900000
+eval_workers: 2
 history: 8
-hyperparams:
-  batch_size: 256
-  clip_range: 0.1
-  ent_coef: 0.0
-  gamma: 0.99
-  learning_rate: 0.0001
-  n_steps: 1024
-init_from: runs/dagger_dense_cameras/best/model.zip
-init_log_std: -2.0
-n_envs: 2
-out_dir: runs/ppo_dense_cameras_finetune
-policy: MlpPolicy
-policy_kwargs: {}
+learning_rate: 0.001
+net_arch:
+- 256
+- 256
+out_dir: runs/dagger_dense_cameras_aimed
 residual: false
-residual_scale: 0.5
+rounds: 8
 seed: 1000
-total_timesteps: 200000
-value_warmup_steps: 20480
-vec_env: subproc
-worker_poll_s: 0.002
+standardise: true
+student_of: oracle
+teacher: oracle
+teacher_noise: 0.0
+teacher_options:
+  cut_tolerance: 0.004
+  hold_tolerance: 0.01
+  target_from: cameras
