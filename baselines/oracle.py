@@ -143,15 +143,18 @@ class OraclePolicy:
         """Start a new episode (the evaluator's hook; ``episode_start`` does the same)."""
         self._opened = self._backing = self._closing = False
 
-    def cut_aim(self) -> np.ndarray:
+    def cut_aim(self, error: np.ndarray | None = None) -> np.ndarray:
         """[m] where the gripper origin must be for the cutting plane to cut the target's peduncle
-        ``stem_length`` from its calyx, along the peduncle (which leans as the berry swings)."""
+        ``stem_length`` from its calyx, along the peduncle (which leans as the berry swings), plus
+        ``error`` [m] (by default the ``target_error`` hook's value now, if there is one)."""
         w = self.env.unwrapped.world
         calyx, _ = w.fruit_pose(0)
         stem = w.stem_top(0) - calyx
         point = calyx + stem * (self.stem_length / pm.norm(stem))
         aim = point - np.array([0.0, 0.0, w.geometry.cut_height])
-        return aim if self.target_error is None else aim + self.target_error()
+        if error is None and self.target_error is not None:
+            error = self.target_error()
+        return aim if error is None else aim + error
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
         w = self.env.unwrapped.world
@@ -163,13 +166,14 @@ class OraclePolicy:
         opening = min(spec.shoulder_diameter / 2.0 + self.margin, g.max_opening_radius)
         phi_open = servo_angle_for_opening(opening, g)
         servo = phi_open / g.max_servo_angle * 2.0 - 1.0
-        aim = self.cut_aim()
+        error = None if self.target_error is None else self.target_error()  # once a step
+        aim = self.cut_aim(error)
         action = np.zeros(5, dtype=np.float32)
         if not self._opened:  # closed tips up to TIP_GAP below the target's tip, then open there
             calyx, _ = w.fruit_pose(0)
             stop = np.array([aim[0], aim[1], calyx[2] - spec.shape.length - TIP_GAP - g.closed_tip_height])
-            if self.target_error is not None:  # aim holds the error already; the stop's height too
-                stop[2] += self.target_error()[2]
+            if error is not None:  # aim holds the error already; the stop's height too
+                stop[2] += error[2]
             if self.approach_on_first_look:  # the first look's error of the shoulder centre, now
                 stop = stop + (self.env.unwrapped.detection.shoulder_centre - w.fruit_shoulder_centre(0))
             err = stop - w.mount_position()
