@@ -31,7 +31,12 @@ the same vectors, for RL fine-tuning).  DAgger round ``i``:
    ``best/model.zip``.
 
 ``--resume RUN_DIR`` goes on from the last finished round (its data, student and generator state).
-Every seed and setting is in the YAML, saved beside each model as ``config.yaml``.
+``continue_from: RUN_DIR`` in a config starts a new run from another run's last finished round in
+the same way (its data, student and generator state are read, the other run is left as it is), so
+a later stage may change what the first fixed (``train_env_ids``, ``rounds``, ``epochs``, ...):
+its rounds count on from there, and it must see the same input (``env_kwargs``, ``history``,
+``net_arch``, ``standardise``).  Every seed and setting is in the YAML, saved beside each model as
+``config.yaml``.
 """
 
 from __future__ import annotations
@@ -63,7 +68,8 @@ costs 0.25."""
 
 DISTILL_KEYS = {"env_id", "env_kwargs", "teacher", "teacher_options", "history", "net_arch", "seed", "eval_seed", "eval_episodes",
                 "rounds", "episodes_per_round", "beta0", "beta_decay", "epochs", "batch_size", "learning_rate",
-                "eval_workers", "cut_weight", "standardise", "teacher_noise", "train_env_ids", "out_dir"}
+                "eval_workers", "cut_weight", "standardise", "teacher_noise", "train_env_ids", "continue_from",
+                "out_dir"}
 REQUIRED = {"env_id", "teacher", "history", "rounds", "episodes_per_round"}
 
 
@@ -107,7 +113,27 @@ def load_config(path: str | Path) -> dict:
     for key in ("beta0", "beta_decay"):
         if not (isinstance(cfg[key], (int, float)) and 0.0 <= cfg[key] <= 1.0):
             raise ValueError(f"{path}: {key} must lie in [0, 1], got {cfg[key]!r}")
+    if cfg.get("continue_from") is not None:
+        _check_continued_run(cfg, path)
     return cfg
+
+
+CONTINUE_KEYS = ("env_kwargs", "history", "net_arch", "standardise")
+"""The settings a run started by ``continue_from`` shares with the run it goes on from."""
+
+
+def _check_continued_run(cfg: dict, path) -> None:
+    """ValueError, naming the folder or the setting, unless ``continue_from`` is a finished
+    distillation run whose input settings (``CONTINUE_KEYS``) are this config's."""
+    run = Path(cfg["continue_from"])
+    if not (run / "state.json").is_file() or not (run / "config.yaml").is_file():
+        raise ValueError(f"{path}: continue_from {str(run)!r} is not a distillation run with a finished round "
+                         "(no state.json and config.yaml there)")
+    before = yaml.safe_load((run / "config.yaml").read_text())
+    for key in CONTINUE_KEYS:
+        if before.get(key) != cfg[key]:
+            raise ValueError(f"{path}: {key} = {cfg[key]!r} differs from {before.get(key)!r}, the value of the run "
+                             f"in continue_from {str(run)!r}")
 
 
 def stacked_space(space: gym.spaces.Box, history: int) -> gym.spaces.Box:
@@ -293,15 +319,23 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
     teachers = [make_policy(cfg["teacher"], e, **dict(cfg["teacher_options"])) for e in envs]
     env = envs[0]
     state_file = out / "state.json"
-    if resume is not None and state_file.is_file():
-        state = json.loads(state_file.read_text())
-        model = PPO.load(out / f"round_{state['round']}" / "model.zip", device="cpu")
-        data = np.load(out / "data.npz")
+    start = out if resume is not None and state_file.is_file() else None
+    if start is None and cfg.get("continue_from") is not None:
+        start = Path(cfg["continue_from"])
+    if start is not None:
+        state = json.loads((start / "state.json").read_text())
+        model = PPO.load(start / f"round_{state['round']}" / "model.zip", device="cpu")
+        data = np.load(start / "data.npz")
         inputs, labels = list(data["inputs"]), list(data["labels"])
         rng = np.random.default_rng()
         rng.bit_generator.state = state["rng"]
-        first, best = state["round"] + 1, state["best"]
-        log(f"resuming {out} after round {state['round']}: {len(inputs)} labelled steps")
+        first = state["round"] + 1
+        best = state["best"] if start == out else -1.0  # a continued run keeps the best of its own rounds
+        log(f"{'resuming' if start == out else 'continuing'} {start} after round {state['round']}: "
+            f"{len(inputs)} labelled steps")
+        if start != out and first >= cfg["rounds"]:
+            raise ValueError(f"rounds = {cfg['rounds']} leaves nothing to run after round {state['round']} of the run "
+                             f"in continue_from {str(start)!r}: rounds count on from there")
     else:
         model = _new_student(cfg, env)
         inputs, labels = [], []

@@ -210,3 +210,32 @@ def test_teacher_noise_moves_the_rollouts_reproducibly(tmp_path):
     env.close()
     with pytest.raises(ValueError, match="teacher_noise must lie in \\[0, 1\\], got 2"):
         distill.load_config(_config(tmp_path, teacher_noise=2))
+
+
+def test_a_run_continues_another_with_other_training_envs(tmp_path):
+    """``continue_from`` starts from the other run's last round (its data, student and generator
+    state), counts its rounds on from there, leaves that run as it was, and refuses a run whose
+    input differs or that leaves no round to run."""
+    first = distill.load_config(_config(tmp_path, rounds=1))
+    run = distill.distill(first, progress_bar=False, log=lambda *_: None)
+    before = (run / "progress.csv").read_text()
+    n_before = len(np.load(run / "data.npz")["labels"])
+    (tmp_path / "later").mkdir()
+    cfg = distill.load_config(_config(tmp_path / "later", rounds=2, continue_from=str(run),
+                                      out_dir=str(tmp_path / "later_run"),
+                                      train_env_ids=[ENV, "berry_env/PickCluster-v0"]))
+    out = distill.distill(cfg, progress_bar=False, log=lambda *_: None)
+    rows = list(csv.DictReader(open(out / "progress.csv")))
+    assert [int(r["round"]) for r in rows] == [1] and float(rows[0]["beta"]) == 0.5
+    data = np.load(out / "data.npz")
+    assert len(data["labels"]) == int(rows[0]["labelled_steps"]) > n_before
+    assert np.array_equal(data["inputs"][:n_before], np.load(run / "data.npz")["inputs"])
+    assert (out / "round_1" / "model.zip").is_file() and not (out / "round_0").exists()
+    assert (run / "progress.csv").read_text() == before
+    with pytest.raises(ValueError, match=r"history = 4 differs from 3"):
+        distill.load_config(_config(tmp_path / "later", history=4, continue_from=str(run)))
+    with pytest.raises(ValueError, match="is not a distillation run"):
+        distill.load_config(_config(tmp_path / "later", continue_from=str(tmp_path / "nowhere")))
+    with pytest.raises(ValueError, match="rounds = 1 leaves nothing to run after round 0"):
+        distill.distill(distill.load_config(_config(tmp_path / "later", rounds=1, continue_from=str(run))),
+                        progress_bar=False, log=lambda *_: None)

@@ -2,6 +2,7 @@ algo: ppo
 batch_size: 512
 beta0: 1.0
 beta_decay: 0.5
+continue_from: runs/dagger_dense_cameras_aimed
 cut_weight: 10
 env_id: berry_env/PickDense-v0
 env_kwargs:
@@ -16,9 +17,9 @@ learning_rate: 0.001
 net_arch:
 - 256
 - 256
-out_dir: runs/dagger_dense_cameras_aimed
+out_dir: runs/dagger_cameras_aimed_three_scenes
 residual: false
-rounds: 8
+rounds: 11
 seed: 1000
 standardise: true
 student_of: oracle
@@ -28,3 +29,8 @@ teacher_options:
   cut_tolerance: 0.004
   hold_tolerance: 0.01
   target_from: cameras
+train_env_ids:
+- berry_env/PickDense-v0
+- berry_env/PickIsolated-v0
+- berry_env/PickDense-v0
+- berry_env/PickCluster-v0
