@@ -312,18 +312,21 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
     torch.set_num_threads(1)
     torch.manual_seed(cfg["seed"])
     out = Path(resume or cfg["out_dir"])
+    state_file = out / "state.json"
+    start = out if resume is not None and state_file.is_file() else None
+    if start is None and cfg.get("continue_from") is not None:
+        start = Path(cfg["continue_from"])
+    state = json.loads((start / "state.json").read_text()) if start is not None else None
+    if start is not None and start != out and state["round"] + 1 >= cfg["rounds"]:
+        raise ValueError(f"rounds = {cfg['rounds']} leaves nothing to run after round {state['round']} of the run "
+                         f"in continue_from {str(start)!r}: rounds count on from there")
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
     train_ids = cfg.get("train_env_ids") or [cfg["env_id"]]
     envs = [gym.make(env_id, **cfg["env_kwargs"]) for env_id in train_ids]
     teachers = [make_policy(cfg["teacher"], e, **dict(cfg["teacher_options"])) for e in envs]
     env = envs[0]
-    state_file = out / "state.json"
-    start = out if resume is not None and state_file.is_file() else None
-    if start is None and cfg.get("continue_from") is not None:
-        start = Path(cfg["continue_from"])
     if start is not None:
-        state = json.loads((start / "state.json").read_text())
         model = PPO.load(start / f"round_{state['round']}" / "model.zip", device="cpu")
         data = np.load(start / "data.npz")
         inputs, labels = list(data["inputs"]), list(data["labels"])
@@ -333,9 +336,6 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
         best = state["best"] if start == out else -1.0  # a continued run keeps the best of its own rounds
         log(f"{'resuming' if start == out else 'continuing'} {start} after round {state['round']}: "
             f"{len(inputs)} labelled steps")
-        if start != out and first >= cfg["rounds"]:
-            raise ValueError(f"rounds = {cfg['rounds']} leaves nothing to run after round {state['round']} of the run "
-                             f"in continue_from {str(start)!r}: rounds count on from there")
     else:
         model = _new_student(cfg, env)
         inputs, labels = [], []

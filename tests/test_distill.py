@@ -237,5 +237,7 @@ def test_a_run_continues_another_with_other_training_envs(tmp_path):
     with pytest.raises(ValueError, match="is not a distillation run"):
         distill.load_config(_config(tmp_path / "later", continue_from=str(tmp_path / "nowhere")))
     with pytest.raises(ValueError, match="rounds = 1 leaves nothing to run after round 0"):
-        distill.distill(distill.load_config(_config(tmp_path / "later", rounds=1, continue_from=str(run))),
+        distill.distill(distill.load_config(_config(tmp_path / "later", rounds=1, continue_from=str(run),
+                                                    out_dir=str(tmp_path / "refused"))),
                         progress_bar=False, log=lambda *_: None)
+    assert not (tmp_path / "refused").exists()  # refused before anything is written
