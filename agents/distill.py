@@ -313,11 +313,11 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
     torch.manual_seed(cfg["seed"])
     out = Path(resume or cfg["out_dir"])
     state_file = out / "state.json"
-    start = out if resume is not None and state_file.is_file() else None
-    if start is None and cfg.get("continue_from") is not None:
-        start = Path(cfg["continue_from"])
+    resuming = resume is not None and state_file.is_file()
+    continuing = not resuming and cfg.get("continue_from") is not None
+    start = out if resuming else Path(cfg["continue_from"]) if continuing else None  # the run to go on from
     state = json.loads((start / "state.json").read_text()) if start is not None else None
-    if start is not None and start != out and state["round"] + 1 >= cfg["rounds"]:
+    if continuing and state["round"] + 1 >= cfg["rounds"]:
         raise ValueError(f"rounds = {cfg['rounds']} leaves nothing to run after round {state['round']} of the run "
                          f"in continue_from {str(start)!r}: rounds count on from there")
     out.mkdir(parents=True, exist_ok=True)
@@ -333,8 +333,8 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
         rng = np.random.default_rng()
         rng.bit_generator.state = state["rng"]
         first = state["round"] + 1
-        best = state["best"] if start == out else -1.0  # a continued run keeps the best of its own rounds
-        log(f"{'resuming' if start == out else 'continuing'} {start} after round {state['round']}: "
+        best = -1.0 if continuing else state["best"]  # a continued run keeps the best of its own rounds
+        log(f"{'continuing' if continuing else 'resuming'} {start} after round {state['round']}: "
             f"{len(inputs)} labelled steps")
     else:
         model = _new_student(cfg, env)

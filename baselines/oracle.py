@@ -120,9 +120,9 @@ class OraclePolicy:
         the peduncle's lean and the target's lift still come from the simulator."""
         if target_from not in TARGET_SOURCES:
             raise ValueError(f"target_from must be one of {TARGET_SOURCES}, got {target_from!r}")
-        if target_from == "cameras" and target_error is not None:
-            raise ValueError("target_from='cameras' sets the target error itself; pass target_error=None")
         if target_from == "cameras":
+            if target_error is not None:
+                raise ValueError("target_from='cameras' sets the target error itself; pass target_error=None")
             _with_both_cameras(env)  # or a clear error now
             target_error = lambda: camera_target_error(env)  # noqa: E731
         self.target_from = target_from
