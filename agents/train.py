@@ -20,6 +20,11 @@ pipe for ``worker_poll_s`` (default 2 ms) before they sleep on it
 env kwarg, say) stops the run with a ``WorkerEnvBuildError`` that gives the worker's own error.
 ``--resume CHECKPOINT.zip`` continues a run from a checkpoint.
 
+A residual policy (``residual: true``) learns corrections to a scripted base policy's motion,
+``residual_scale`` times its actions (``agents.residual.ResidualWrapper``); ``residual_base`` names
+the base: ``controller`` (the paper's controller, the default) or ``oracle`` (the privileged
+oracle, for a privileged reference policy).
+
 RL fine-tuning of a ``berry distill`` student: ``history: N`` wraps every env in Gymnasium's
 ``FrameStackObservation(env, N, padding_type="reset")`` and ``FlattenObservation`` (the student's
 input, ``agents.distill.HistoryPolicy``); ``init_from: RUN/model.zip`` starts PPO from that
@@ -61,7 +66,8 @@ from berry_env.vector import DEFAULT_POLL_S, PIPE_ERRORS, check_poll_s
 
 TRAIN_KEYS = {
     "algo", "env_id", "env_kwargs", "n_envs", "vec_env", "seed", "eval_seed", "eval_episodes", "eval_freq",
-    "total_timesteps", "checkpoint_freq", "residual", "residual_scale", "policy", "policy_kwargs", "hyperparams",
+    "total_timesteps", "checkpoint_freq", "residual", "residual_scale", "residual_base", "policy", "policy_kwargs",
+    "hyperparams",
     "out_dir", "device", "torch_threads", "worker_poll_s", "history", "init_from", "init_log_std",
     "value_warmup_steps",
 }
@@ -106,6 +112,7 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("checkpoint_freq", 50_000)
     cfg.setdefault("residual", False)
     cfg.setdefault("residual_scale", 0.5)
+    cfg.setdefault("residual_base", "controller")
     cfg.setdefault("policy", "MlpPolicy")
     cfg.setdefault("policy_kwargs", {})
     cfg.setdefault("hyperparams", {})
@@ -120,6 +127,10 @@ def load_config(path: str | Path) -> dict:
         raise ValueError(f"{path}: init_from (a berry distill student) needs algo: ppo, got {cfg['algo']!r}")
     if cfg.get("init_log_std") is not None and not isinstance(cfg["init_log_std"], (int, float)):
         raise ValueError(f"{path}: init_log_std must be a number, got {cfg['init_log_std']!r}")
+    from agents.residual import RESIDUAL_BASES
+
+    if cfg["residual_base"] not in RESIDUAL_BASES:
+        raise ValueError(f"{path}: residual_base must be one of {RESIDUAL_BASES}, got {cfg['residual_base']!r}")
     if cfg["vec_env"] not in ("subproc", "dummy"):
         raise ValueError(f"{path}: vec_env must be 'subproc' or 'dummy', got {cfg['vec_env']!r}")
     try:
@@ -129,14 +140,16 @@ def load_config(path: str | Path) -> dict:
     return cfg
 
 
-def make_env(env_id: str, env_kwargs: dict, residual: bool, residual_scale: float, history: int | None = None):
+def make_env(env_id: str, env_kwargs: dict, residual: bool, residual_scale: float, history: int | None = None,
+             residual_base: str = "controller"):
     """One env, as a top-level function so that SubprocVecEnv workers can rebuild it; with
+    ``residual``, seen through ``agents.residual.ResidualWrapper`` on ``residual_base``; with
     ``history``, its last ``history`` observations flat (``agents.distill.HistoryPolicy``'s input)."""
     env = gym.make(env_id, **env_kwargs)
     if residual:
         from agents.residual import ResidualWrapper
 
-        env = ResidualWrapper(env, residual_scale)
+        env = ResidualWrapper(env, residual_scale, residual_base)
     if history:
         from gymnasium.wrappers import FlattenObservation, FrameStackObservation
 
@@ -151,7 +164,7 @@ def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None, f
     from agents.vec_env import PollingSubprocVecEnv
 
     fn = functools.partial(make_env, cfg["env_id"], cfg["env_kwargs"], cfg["residual"], cfg["residual_scale"],
-                           cfg.get("history"))
+                           cfg.get("history"), cfg.get("residual_base", "controller"))
     cls, kwargs = DummyVecEnv, None
     if cfg["vec_env"] == "subproc" and (n_envs > 1 or force_subproc):
         cls, kwargs = PollingSubprocVecEnv, {"poll_s": cfg.get("worker_poll_s", DEFAULT_POLL_S)}

@@ -42,6 +42,9 @@ from pathlib import Path
 import yaml
 
 RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
+BERRY_TRAIN_ONLY_KEYS = ("history", "init_from", "init_log_std", "value_warmup_steps")
+"""The ``berry train`` config keys rl-zoo3 has no equivalent of (a distilled student's weights,
+input history and initial noise; the policy held fixed while the value network warms up)."""
 MONITOR_KWARGS = "dict(info_keywords=('is_success',))"
 """What ``berry train``'s Monitor logs besides the episode's reward and length: ``is_success``."""
 
@@ -62,10 +65,11 @@ def _python_dict(kwargs: dict) -> str:
 def zoo_hyperparams(cfg: dict) -> dict:
     """rl-zoo3's hyperparameters for one env (an entry of its hyperparameters file) that train as the
     ``berry train`` config ``cfg`` (as :func:`agents.train.load_config` returns it) does."""
-    student = sorted(k for k in ("init_from", "history", "init_log_std", "value_warmup_steps") if cfg.get(k) is not None)
-    if student:
-        raise ValueError(f"{student}: rl-zoo3 cannot fine-tune a berry distill student (its weights, input "
-                         "history and frozen warm-up); train this config with berry train")
+    berry_only = sorted(k for k in BERRY_TRAIN_ONLY_KEYS if cfg.get(k) is not None)
+    if berry_only:
+        raise ValueError(f"{berry_only}: rl-zoo3 has no equivalent of these berry train keys (a distilled "
+                         "student's weights, input history and initial noise; the policy held fixed while the "
+                         "value network warms up); train this config with berry train")
     clash = sorted(_ZOO_KEYS & set(cfg["hyperparams"]))
     if clash:
         raise ValueError(f"hyperparams {clash} are not keyword arguments of the algorithm "
@@ -77,7 +81,7 @@ def zoo_hyperparams(cfg: dict) -> dict:
     if cfg["env_kwargs"]:
         hp["env_kwargs"] = dict(cfg["env_kwargs"])
     if cfg["residual"]:
-        hp["env_wrapper"] = [{RESIDUAL_WRAPPER: {"scale": cfg["residual_scale"]}}]
+        hp["env_wrapper"] = [{RESIDUAL_WRAPPER: {"scale": cfg["residual_scale"], "base": cfg["residual_base"]}}]
     hp["monitor_kwargs"] = MONITOR_KWARGS
     return hp
 

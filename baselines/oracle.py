@@ -143,6 +143,11 @@ class OraclePolicy:
         """Start a new episode (the evaluator's hook; ``episode_start`` does the same)."""
         self._opened = self._backing = self._closing = False
 
+    def flags(self) -> np.ndarray:
+        """The episode's flags as of the last ``predict``, 0 or 1 (float32): the fingers opened
+        at the stop, backing off a lifted target, closing."""
+        return np.array([self._opened, self._backing, self._closing], dtype=np.float32)
+
     def cut_aim(self, error: np.ndarray | None = None) -> np.ndarray:
         """[m] where the gripper origin must be for the cutting plane to cut the target's peduncle
         ``stem_length`` from its calyx, along the peduncle (which leans as the berry swings), plus

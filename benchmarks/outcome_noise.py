@@ -1,24 +1,26 @@
-"""How far a meaningless change moves the paper's controller's damage-free rate on the bench seeds,
-and how large the shipped residual policies' corrections are: the yardstick for reading the
-differences between policies in ``berry bench``.
+"""How far a meaningless change moves a scripted policy's damage-free rate on the bench seeds,
+and how large residual policies' corrections are: the yardstick for reading the differences
+between policies in ``berry bench``.
 
     python benchmarks/outcome_noise.py [--env ID] [--episodes 200] [--seed 2000000] [--sigma 0.0175]
                                        [--noise-seeds 3] [--workers 2] [--json out.json]
+                                       [--base controller|oracle] [--scale 0.3] [--measure PATH ...]
 
 In a dense cluster a pick is chaotic: a correction far below anything the device could resolve
 sends the gripper past a neighbour on the other side, and the episode ends otherwise.  So the
-controller is run
+base (``--base``: the paper's controller, the default, or the privileged oracle) is run
 
 * as it is;
-* through the residual path of the shipped policies (``agents.residual.ResidualAgent``, scale
-  ``RESIDUAL_SCALE``) with a zero correction: the path itself must change nothing;
+* through the residual path (``agents.residual.ResidualAgent`` on that base, scale ``--scale``,
+  default ``RESIDUAL_SCALE``) with a zero correction: the path itself must change nothing;
 * with a correction of seeded Gaussian noise, std ``--sigma`` of the correction range on each
   axis, one run per noise seed (the noise of episode k comes from (noise seed, its env seed), so
   the result does not depend on how episodes are split over workers);
 
-each compared with the plain controller episode by episode (``paired_comparison``).  Then every
-shipped residual policy's own corrections are measured over ``--measure-episodes`` of the same
-episodes: the mean absolute correction, as a share of its range and in mm/s.
+each compared with the plain base episode by episode (``paired_comparison``).  Then the
+corrections of the residual models ``--measure`` (default: every shipped residual policy) are
+measured over ``--measure-episodes`` of the same episodes: the mean absolute correction, as a share
+of its range and in mm/s.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ import numpy as np
 import berry_env  # noqa: F401  (registers the ids)
 from agents.bench import BENCH_SEED, shipped_policies
 from agents.evaluation import paired_comparison, run_episode
-from agents.registry import make_policy
+from agents.registry import make_policy, policy_env_kwargs
 from agents.residual import RESIDUAL_DIMS, ResidualAgent
 
 RESIDUAL_SCALE = 0.3
@@ -57,13 +59,15 @@ class _Noise:
         return self.rng.normal(0.0, self.sigma, RESIDUAL_DIMS).astype(np.float32), None
 
 
-class PerturbedController:
-    """The paper's controller through the residual path with noise of std ``sigma`` as the correction
-    (``sigma`` 0: no correction), its noise seeded per episode from (``noise_seed``, env seed)."""
+class PerturbedBase:
+    """A residual base (``base``: ``agents.residual.RESIDUAL_BASES``) through the residual path at
+    ``scale`` with noise of std ``sigma`` as the correction (``sigma`` 0: no correction), its noise
+    seeded per episode from (``noise_seed``, env seed)."""
 
-    def __init__(self, env, sigma: float, noise_seed: int) -> None:
+    def __init__(self, env, sigma: float, noise_seed: int, base: str = "controller",
+                 scale: float = RESIDUAL_SCALE) -> None:
         self._noise = _Noise(sigma)
-        self._agent = ResidualAgent(self._noise, env, RESIDUAL_SCALE)
+        self._agent = ResidualAgent(self._noise, env, scale, base=base)
         self.noise_seed = noise_seed
 
     def seed(self, seed: int) -> None:
@@ -76,21 +80,27 @@ class PerturbedController:
         return self._agent.predict(observation, state, episode_start, deterministic)
 
 
+BASE_POLICIES = {"controller": "baseline", "oracle": "oracle"}
+"""The registered policy name of each residual base, run plain."""
+
+
 def _run(job: tuple) -> list[dict]:
-    """One run: ``(env_id, seeds, sigma, noise_seed)``, sigma None for the plain controller."""
-    env_id, seeds, sigma, noise_seed = job
+    """One run: ``(env_id, seeds, sigma, noise_seed, base, scale)``, sigma None for the plain base."""
+    env_id, seeds, sigma, noise_seed, base, scale = job
     env = gym.make(env_id)
     try:
-        policy = make_policy("baseline", env) if sigma is None else PerturbedController(env, sigma, noise_seed)
+        policy = (make_policy(BASE_POLICIES[base], env) if sigma is None
+                  else PerturbedBase(env, sigma, noise_seed, base, scale))
         return [run_episode(env, policy, s) for s in seeds]
     finally:
         env.close()
 
 
 def correction_size(path: Path, env_id: str, seeds: list[int]) -> dict:
-    """The mean absolute correction of shipped residual policy ``path`` over every step of the
-    episodes ``seeds``: as a share of the correction range, and in mm/s."""
-    env = gym.make(env_id)
+    """The mean absolute correction of residual model ``path`` over every step of the episodes
+    ``seeds`` (on the observation its config names): as a share of the correction range, and in
+    mm/s; {} for a model that is not a residual one."""
+    env = gym.make(env_id, **policy_env_kwargs(str(path)))
     try:
         agent = make_policy(str(path), env)
         if not isinstance(agent, ResidualAgent):
@@ -124,32 +134,43 @@ def main(argv=None) -> int:
     parser.add_argument("--measure-episodes", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", default=None)
+    parser.add_argument("--base", default="controller", choices=sorted(BASE_POLICIES))
+    parser.add_argument("--scale", type=float, default=RESIDUAL_SCALE)
+    parser.add_argument("--measure", nargs="*", default=None,
+                        help="residual model zips whose corrections to measure (default: the shipped ones)")
     args = parser.parse_args(argv)
     if not (np.isfinite(args.sigma) and args.sigma > 0):
         raise SystemExit(f"--sigma must be a finite number > 0, got {args.sigma}")
+    if not (np.isfinite(args.scale) and args.scale > 0):
+        raise SystemExit(f"--scale must be a finite number > 0, got {args.scale}")
     seeds = list(range(args.seed, args.seed + args.episodes))
-    runs = [("the paper's controller", None, 0), ("through the residual path, no correction", 0.0, 0)]
+    plain_name = {"controller": "the paper's controller", "oracle": "the oracle"}[args.base]
+    short_name = {"controller": "the controller", "oracle": "the oracle"}[args.base]
+    runs = [(plain_name, None, 0), ("through the residual path, no correction", 0.0, 0)]
     runs += [(f"with noise, sigma {args.sigma:g}, noise seed {k}", args.sigma, k) for k in range(1, args.noise_seeds + 1)]
     t0 = time.time()
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
     with ctx.Pool(args.workers) as pool:
-        records = pool.map(_run, [(args.env, seeds, sigma, k) for _, sigma, k in runs])
+        records = pool.map(_run, [(args.env, seeds, sigma, k, args.base, args.scale) for _, sigma, k in runs])
     plain = records[0]
     rows = []
     print(f"`python benchmarks/outcome_noise.py --env {args.env} --episodes {args.episodes} --seed {args.seed} "
-          f"--sigma {args.sigma:g} --noise-seeds {args.noise_seeds}`: {time.time() - t0:.0f} s\n")
-    print("| run | damage-free | vs the controller, paired | episodes that differ at all |")
+          f"--sigma {args.sigma:g} --noise-seeds {args.noise_seeds} --base {args.base} --scale {args.scale:g}`: "
+          f"{time.time() - t0:.0f} s\n")
+    print(f"| run | damage-free | vs {short_name}, paired | episodes that differ at all |")
     print("|---|---:|---:|---:|")
     for (name, sigma, k), recs in zip(runs, records):
         picks = sum(r["damage_free_success"] for r in recs)
         c = paired_comparison(recs, plain)
         differ = sum(1 for a, b in zip(recs, plain) if a != b)
         rows.append({"run": name, "sigma": sigma, "noise_seed": k, "damage_free": picks, "episodes": len(recs),
-                     "vs_controller": c, "episodes_differing": differ})
+                     "vs_base": c, "episodes_differing": differ})
         vs = "-" if sigma is None else f"+{c['only_policy']} / -{c['only_reference']} (p = {c['p_value']:.2g})"
         print(f"| {name} | {picks}/{len(recs)} = {picks / len(recs):.1%} | {vs} | {differ} |")
-    sizes = [s for s in (correction_size(p, args.env, seeds[:args.measure_episodes]) for p in shipped_policies()) if s]
-    print(f"\nThe shipped residual policies' corrections over episodes {seeds[0]}..{seeds[args.measure_episodes - 1]}:\n")
+    measured = shipped_policies() if args.measure is None else [Path(p) for p in args.measure]
+    measure_seeds = seeds[:args.measure_episodes]
+    sizes = [s for s in (correction_size(p, args.env, measure_seeds) for p in measured) if s]
+    print(f"\nThe residual policies' corrections over episodes {measure_seeds[0]}..{measure_seeds[-1]}:\n")
     print("| policy | steps | mean absolute correction (share of its range) | in mm/s |")
     print("|---|---:|---:|---:|")
     for s in sizes:

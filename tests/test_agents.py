@@ -1,6 +1,7 @@
 """Training, resuming, rl-zoo3, the shipped policies and the benchmark."""
 
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -148,6 +149,8 @@ def test_training_config_errors_name_the_key(tmp_path):
 
     with pytest.raises(ValueError, match=r"unknown key\(s\) \['learning_rat'\]"):
         load_config(_smoke_config(tmp_path, learning_rat=0.1))
+    with pytest.raises(ValueError, match="residual_base must be one of .*'paper'"):
+        load_config(_smoke_config(tmp_path, residual_base="paper"))
 
 
 def test_residual_wrapper_and_agent_act_alike():
@@ -173,9 +176,79 @@ def test_residual_wrapper_and_agent_act_alike():
         env.step(np.array([np.nan, 0, 0]))
 
 
-TRAIN_CONFIGS = sorted(p for p in (ROOT / "configs" / "train").glob("*.yaml") if "init_from" not in p.read_text())
-"""The train configs rl-zoo3 can run (not those that fine-tune a distilled student)."""
-FINETUNE_CONFIGS = sorted(p for p in (ROOT / "configs" / "train").glob("*.yaml") if "init_from" in p.read_text())
+def test_residual_on_the_oracle_with_no_correction_is_the_oracle():
+    """``residual_base="oracle"``: the wrapper's observation is the env's, the oracle's three flags
+    and the oracle's action; with no correction every action sent is the oracle's, so the episode
+    is the oracle's, bit for bit."""
+    from baselines.oracle import OraclePolicy
+
+    env = ResidualWrapper(gym.make("berry_env/PickDense-v0", obs_mode="privileged"), scale=0.2, base="oracle")
+    plain = gym.make("berry_env/PickDense-v0", obs_mode="privileged")
+    oracle = OraclePolicy(plain)
+    obs, _ = env.reset(seed=3_000_005)
+    o2, _ = plain.reset(seed=3_000_005)
+    assert env.observation_space.shape == (o2.size + 3 + 5,) and env.observation_space.contains(obs)
+    flags_seen = set()
+    for _ in range(300):
+        action, _ = oracle.predict(o2)
+        np.testing.assert_array_equal(obs[o2.size + 3:], action)  # the oracle's proposal
+        flags_seen.add(tuple(obs[o2.size:o2.size + 3]))
+        obs, _, term, trunc, info = env.step(np.zeros(3))
+        o2, _, term2, trunc2, info2 = plain.step(action)
+        np.testing.assert_array_equal(obs[:o2.size], o2)
+        assert (term, trunc) == (term2, trunc2)
+        if term or trunc:
+            break
+    assert info["is_success"] == info2["is_success"] is True
+    assert (0.0, 0.0, 0.0) in flags_seen and (1.0, 0.0, 1.0) in flags_seen  # closed rise, then closing
+
+
+def test_a_residual_model_on_the_oracle_loads_as_a_residual_agent_on_the_oracle(tmp_path):
+    """``residual_base: oracle`` trains in the wrapper on the oracle, is saved with it in its config,
+    and ``make_policy`` of the model runs it on the oracle: each action is the oracle's plus the
+    model's scaled correction (motion only)."""
+    from agents.residual import OracleBase, combine
+    from agents.train import load_config, train
+
+    cfg = load_config(_smoke_config(tmp_path, env_id="berry_env/PickDense-v0", env_kwargs={"obs_mode": "privileged"},
+                                    residual_base="oracle", residual_scale=0.2, n_envs=1, vec_env="dummy",
+                                    total_timesteps=256, eval_freq=10_000, checkpoint_freq=10_000,
+                                    hyperparams={"n_steps": 128, "batch_size": 64, "n_epochs": 1}))
+    run = train(cfg, progress_bar=False)
+    assert yaml.safe_load((run / "config.yaml").read_text())["residual_base"] == "oracle"
+    env = gym.make("berry_env/PickDense-v0", obs_mode="privileged")
+    agent = make_policy(str(run / "model.zip"), env)
+    assert isinstance(agent, ResidualAgent) and isinstance(agent.base, OracleBase)
+    twin = gym.make("berry_env/PickDense-v0", obs_mode="privileged")
+    oracle_of_twin = OracleBase(twin)
+    obs, _ = env.reset(seed=11)
+    twin.reset(seed=11)
+    for _ in range(20):
+        action, _ = agent.predict(obs)
+        base_action, features = oracle_of_twin.propose(obs)
+        correction, _ = agent.model.predict(np.concatenate([obs, features, base_action]), deterministic=True)
+        np.testing.assert_array_equal(action, combine(base_action, correction, 0.2))
+        np.testing.assert_array_equal(action[3:], base_action[3:])
+        obs, _, term, trunc, _ = env.step(action)
+        twin.step(action)
+        if term or trunc:
+            break
+
+
+def test_residual_base_is_checked():
+    with pytest.raises(ValueError, match="residual base must be one of .*'teacher'"):
+        ResidualWrapper(gym.make("berry_env/PickIsolated-v0"), scale=0.2, base="teacher")
+
+
+def _berry_train_only_keys(path) -> list:
+    from agents.zoo_train import BERRY_TRAIN_ONLY_KEYS
+
+    return sorted(set(yaml.safe_load(path.read_text())) & set(BERRY_TRAIN_ONLY_KEYS))
+
+
+TRAIN_CONFIGS = sorted(p for p in (ROOT / "configs" / "train").glob("*.yaml") if not _berry_train_only_keys(p))
+"""The train configs rl-zoo3 can run (none of ``BERRY_TRAIN_ONLY_KEYS``)."""
+FINETUNE_CONFIGS = sorted(p for p in (ROOT / "configs" / "train").glob("*.yaml") if _berry_train_only_keys(p))
 
 
 def _zoo_cmd(train_config, *args):
@@ -225,7 +298,8 @@ def test_rl_zoo3_reads_the_hyperparameters_of_the_train_config(path, monkeypatch
     expected = {"n_envs": cfg["n_envs"], "n_timesteps": cfg["total_timesteps"], "policy": cfg["policy"],
                 **cfg["hyperparams"], "monitor_kwargs": MONITOR_KWARGS}
     if cfg["residual"]:
-        expected["env_wrapper"] = [{"agents.residual.ResidualWrapper": {"scale": cfg["residual_scale"]}}]
+        expected["env_wrapper"] = [{"agents.residual.ResidualWrapper": {"scale": cfg["residual_scale"],
+                                                                         "base": cfg["residual_base"]}}]
     if cfg["env_kwargs"]:
         expected["env_kwargs"] = cfg["env_kwargs"]
     policy_kwargs = hp.pop("policy_kwargs", "dict()")
@@ -240,12 +314,12 @@ def test_rl_zoo3_reads_the_hyperparameters_of_the_train_config(path, monkeypatch
 
 
 @pytest.mark.parametrize("path", FINETUNE_CONFIGS, ids=[p.stem for p in FINETUNE_CONFIGS])
-def test_zoo_train_refuses_a_config_that_fine_tunes_a_student(path):
+def test_zoo_train_refuses_a_config_with_berry_train_only_keys(path):
     from agents.train import load_config
     from agents.zoo_train import zoo_hyperparams
 
-    with pytest.raises(ValueError, match=r"\['history', 'init_from', 'init_log_std', 'value_warmup_steps'\]: "
-                                         "rl-zoo3 cannot fine-tune a berry distill student"):
+    keys = re.escape(str(_berry_train_only_keys(path)))
+    with pytest.raises(ValueError, match=keys + ": rl-zoo3 has no equivalent of these berry train keys"):
         zoo_hyperparams(load_config(path))
 
 

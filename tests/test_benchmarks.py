@@ -57,14 +57,24 @@ def test_outcome_noise_runs_the_controller_plain_through_the_residual_path_and_w
     assert plain["sigma"] is None and zero["sigma"] == 0.0 and noisy["sigma"] == 0.5
     # the residual path with no correction is the controller, episode for episode
     assert zero["episodes_differing"] == 0 and zero["damage_free"] == plain["damage_free"]
-    assert zero["vs_controller"]["only_policy"] == zero["vs_controller"]["only_reference"] == 0
+    assert zero["vs_base"]["only_policy"] == zero["vs_base"]["only_reference"] == 0
     # half the correction range of noise changes the episodes
     assert noisy["episodes_differing"] > 0
-    c = noisy["vs_controller"]
+    c = noisy["vs_base"]
     assert c["only_policy"] - c["only_reference"] == noisy["damage_free"] - plain["damage_free"]
     assert {s["policy"] for s in figures["corrections"]} == {"ppo_dense_residual", "tqc_dense_residual"}
     assert all(s["mean_abs_correction"] > 0 and s["steps"] > 0 for s in figures["corrections"])
     assert "| run | damage-free | vs the controller, paired |" in text
+
+
+def test_outcome_noise_runs_the_oracle_as_the_base(tmp_path):
+    text, figures = _run("outcome_noise.py", "--base", "oracle", "--scale", "0.2", "--episodes", "2",
+                         "--noise-seeds", "1", "--sigma", "0.5", "--measure", "--workers", "2", tmp_path=tmp_path)
+    plain, zero, noisy = figures["runs"]
+    assert plain["run"] == "the oracle" and zero["episodes_differing"] == 0
+    assert zero["damage_free"] == plain["damage_free"] and noisy["episodes_differing"] > 0
+    assert figures["corrections"] == []  # --measure with no model: nothing measured
+    assert "| run | damage-free | vs the oracle, paired |" in text and "--base oracle --scale 0.2" in text
 
 
 def test_reset_parts_times_every_stage_of_a_reset(tmp_path):
