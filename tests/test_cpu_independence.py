@@ -121,10 +121,16 @@ def _load_cpu_variants():
 
 @pytest.fixture(scope="module")
 def variant_results():
+    """Every variant's results, two variants at a time (each in its own process and folder; an
+    episode does not depend on what else the machine runs)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     cv = _load_cpu_variants()
 
     chosen = {k: v for k, v in cv.variants().items() if not v.get("informative")}
-    return cv, {name: cv.run_variant(name, spec) for name, spec in chosen.items()}
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        running = {name: pool.submit(cv.run_variant, name, spec) for name, spec in chosen.items()}
+        return cv, {name: job.result() for name, job in running.items()}
 
 
 def test_every_variant_gives_the_same_episodes(variant_results):
