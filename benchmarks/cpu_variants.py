@@ -259,6 +259,20 @@ def run_variant(name: str, spec: dict, timeout: float = 900.0, key: str = "cases
         return json.loads(out.read_text())[key]
 
 
+def run_variants(chosen: dict[str, dict], workers: int = 1) -> tuple[dict, dict]:
+    """Every variant of ``chosen`` (name -> spec) by :func:`run_variant`, ``workers`` at a time (each
+    in its own process and folder): (results by name, wall seconds by name)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def timed(item):
+        t0 = time.perf_counter()
+        return run_variant(*item), time.perf_counter() - t0
+
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        done = dict(zip(chosen, pool.map(timed, chosen.items())))
+    return {name: r for name, (r, _) in done.items()}, {name: t for name, (_, t) in done.items()}
+
+
 def _variant_env(spec: dict) -> dict:
     """This process's environment with the variables that pick kernels removed, then ``spec``'s set."""
     env = {k: v for k, v in os.environ.items()
@@ -355,11 +369,7 @@ def main(argv=None) -> int:
     chosen = {k: v for k, v in variants().items() if not args.variant or k in args.variant or k == "native"}
     for name in args.perturb_only or []:
         chosen[f"perturbed-{name}"] = {"env": {}, "args": ["--perturb", "--perturb-only", name]}
-    results, seconds = {}, {}
-    for name, spec in chosen.items():
-        t0 = time.perf_counter()
-        results[name] = run_variant(name, spec)
-        seconds[name] = time.perf_counter() - t0
+    results, seconds = run_variants(chosen)
     golden = json.loads(GOLDEN.read_text())["cases"] if GOLDEN.exists() and not args.write_golden else None
     informative = tuple(k for k, v in chosen.items() if v.get("informative"))
     problems = compare(results, golden, informative)

@@ -82,6 +82,8 @@ class PerturbedBase:
 
 BASE_POLICIES = {"controller": "baseline", "oracle": "oracle"}
 """The registered policy name of each residual base, run plain."""
+BASE_NAMES = {"controller": ("the paper's controller", "the controller"), "oracle": ("the oracle", "the oracle")}
+"""How each base is named in the table: its run's row, and the paired column's header."""
 
 
 def _run(job: tuple) -> list[dict]:
@@ -144,8 +146,7 @@ def main(argv=None) -> int:
     if not (np.isfinite(args.scale) and args.scale > 0):
         raise SystemExit(f"--scale must be a finite number > 0, got {args.scale}")
     seeds = list(range(args.seed, args.seed + args.episodes))
-    plain_name = {"controller": "the paper's controller", "oracle": "the oracle"}[args.base]
-    short_name = {"controller": "the controller", "oracle": "the oracle"}[args.base]
+    plain_name, short_name = BASE_NAMES[args.base]
     runs = [(plain_name, None, 0), ("through the residual path, no correction", 0.0, 0)]
     runs += [(f"with noise, sigma {args.sigma:g}, noise seed {k}", args.sigma, k) for k in range(1, args.noise_seeds + 1)]
     t0 = time.time()

@@ -121,16 +121,12 @@ def _load_cpu_variants():
 
 @pytest.fixture(scope="module")
 def variant_results():
-    """Every variant's results, two variants at a time (each in its own process and folder; an
-    episode does not depend on what else the machine runs)."""
-    from concurrent.futures import ThreadPoolExecutor
-
+    """Every variant's results, two variants at a time (an episode does not depend on what else the
+    machine runs)."""
     cv = _load_cpu_variants()
 
     chosen = {k: v for k, v in cv.variants().items() if not v.get("informative")}
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        running = {name: pool.submit(cv.run_variant, name, spec) for name, spec in chosen.items()}
-        return cv, {name: job.result() for name, job in running.items()}
+    return cv, cv.run_variants(chosen, workers=2)[0]
 
 
 def test_every_variant_gives_the_same_episodes(variant_results):
