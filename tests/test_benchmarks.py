@@ -77,6 +77,52 @@ def test_outcome_noise_runs_the_oracle_as_the_base(tmp_path):
     assert "| run | damage-free | vs the oracle, paired |" in text and "--base oracle --scale 0.2" in text
 
 
+def test_oracle_failures_classifies_the_oracles_misses_and_pairs_its_variants(tmp_path):
+    import gymnasium as gym
+
+    from agents.evaluation import run_episode
+    from agents.registry import make_policy
+
+    text, figures = _run("oracle_failures.py", "--episodes", "4", "--variants", "late-opening", "--workers", "2",
+                         tmp_path=tmp_path)
+    oracle = figures["oracle_records"]
+    assert [r["seed"] for r in oracle] == [3_000_000 + k for k in range(4)]
+    picks = sum(r["damage_free_success"] for r in oracle)
+    assert figures["oracle_damage_free"] == picks
+    # every miss is in exactly one class, a pick in none
+    assert sum(c["episodes"] for c in figures["misses"]) == 4 - picks
+    assert all((r["miss"] is None) == r["damage_free_success"] for r in oracle)
+    (late,) = figures["variants"]
+    c = late["vs_oracle"]
+    assert late["variant"] == "late-opening" and c["only_policy"] - c["only_reference"] == late["damage_free"] - picks
+    assert sum(late["misses"].values()) == 4 - late["damage_free"]
+    # the recording oracle is the registered oracle, episode for episode
+    env = gym.make("berry_env/PickDense-v0", obs_mode="privileged")
+    try:
+        plain = run_episode(env, make_policy("oracle", env), 3_000_000)
+    finally:
+        env.close()
+    assert plain["episode_hash"] == oracle[0]["episode_hash"]
+    assert "| miss | episodes | back-offs started, median |" in text and "| late-opening |" in text
+
+
+def test_oracle_failures_classify_puts_a_record_in_one_class():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from oracle_failures import classify
+    finally:
+        sys.path.pop(0)
+    base = {"damage_free_success": False, "wrong": False, "damaged": False, "picked": 0}
+    assert classify({**base, "damage_free_success": True}, [1, 0, 1]) is None
+    assert classify({**base, "wrong": True, "damaged": True, "picked": 1}, [1, 0, 1]) == "took a neighbour"
+    assert classify({**base, "damaged": True}, [1, 0, 0]) == "damaged the target"
+    assert classify(base, [0, 0, 0]) == "time limit, never opened"
+    assert classify(base, [1, 1, 0]) == "time limit, backing off"
+    assert classify(base, [1, 0, 0]) == "time limit, open below the cut"
+    assert classify(base, [1, 0, 1]) == "time limit, closed"
+    assert classify({**base, "picked": 1}, [1, 0, 1]) == "other"
+
+
 def test_reset_parts_times_every_stage_of_a_reset(tmp_path):
     text, figures = _run("reset_parts.py", "--env", "berry_env/PickIsolated-v0", "berry_env/Harvest-v0",
                          "--resets", "3", "--rounds", "1", tmp_path=tmp_path)
