@@ -50,11 +50,11 @@ MISS_CLASSES = ("took a neighbour", "damaged the target", "time limit, never ope
 """The classes of a miss, in the order they are tested (the first that fits)."""
 
 LATE_S = 4.0
-"""[s] the ``late-opening`` variant's wait: a quarter of PickDense's 15 s limit, past the 2-3 s the
-oracle takes to settle at its stop in most episodes (ours)."""
+"""[s] the ``late-opening`` variant's wait (ours: a quarter of PickDense's 15 s limit, leaving most of
+it for the rise and the cut)."""
 LATE_HOLD_TOLERANCE = mm(10.0)
-"""[m] the ``late-opening`` variant's hold tolerance once late (ours: the fingers' 10 mm clearance
-round the shoulder at the oracle's opening)."""
+"""[m] the ``late-opening`` variant's hold tolerance once late (ours: a round figure above the
+oracle's 3 mm; the variant is a diagnostic, not tuned)."""
 WIDER_MARGIN = DEFAULT_MARGIN + mm(2.0)
 """[m] the ``wider-after-backoff`` variant's opening margin after its first back-off (ours: the
 next margin of the oracle's own margin sweep, ``baselines.oracle.DEFAULT_MARGIN``)."""
