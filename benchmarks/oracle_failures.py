@@ -38,7 +38,7 @@ import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
-from agents.evaluation import paired_comparison, run_episode
+from agents.evaluation import paired_comparison, run_episode, split_seeds
 from baselines.oracle import DEFAULT_MARGIN, OraclePolicy
 from berry_env.units import mm
 
@@ -181,11 +181,11 @@ def main(argv=None) -> int:
         raise SystemExit(f"--workers must be at least 1, got {args.workers}")
     seeds = list(range(args.seed, args.seed + args.episodes))
     names = ["oracle", *args.variants]
-    chunks = [list(c) for c in np.array_split(np.array(seeds), args.workers) if c.size]
+    chunks = split_seeds(seeds, args.workers)
     t0 = time.time()
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
     with ctx.Pool(args.workers) as pool:
-        parts = pool.map(_run, [(args.env, [int(s) for s in c], n) for n in names for c in chunks])
+        parts = pool.map(_run, [(args.env, c, n) for n in names for c in chunks])
     records = {n: [r for part in parts[i * len(chunks):(i + 1) * len(chunks)] for r in part]
                for i, n in enumerate(names)}
     oracle = records["oracle"]
