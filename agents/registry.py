@@ -151,7 +151,8 @@ def oracle_policy(env, stem_length: float | None = None, margin: float | None = 
 def sb3_policy(env, path: str, backend: str | None = None):
     """The stable-baselines3 model at ``path`` (``PATH.zip`` or ``PATH``) as a policy for ``env``:
     a residual model (its training config says ``residual: true``) as a ``ResidualAgent`` on its
-    ``residual_base`` (the paper's controller unless it says ``oracle``), any other through
+    ``residual_base`` (the paper's controller unless it says ``oracle``), with its ``residual_gate``
+    and ``residual_opening``, any other through
     ``inference_policy`` with ``backend``."""
     from agents.algorithms import load_sb3_model, model_config
     from agents.portable_policy import inference_policy
@@ -166,7 +167,8 @@ def sb3_policy(env, path: str, backend: str | None = None):
         from agents.residual import ResidualAgent
 
         return ResidualAgent(model, env, float(meta.get("residual_scale", 0.5)), backend=backend,
-                             base=meta.get("residual_base", "controller"))
+                             base=meta.get("residual_base", "controller"),
+                             gate=meta.get("residual_gate", "always"), opening=bool(meta.get("residual_opening", False)))
     return inference_policy(model, backend)
 
 

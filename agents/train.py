@@ -23,7 +23,9 @@ env kwarg, say) stops the run with a ``WorkerEnvBuildError`` that gives the work
 A residual policy (``residual: true``) learns corrections to a scripted base policy's motion,
 ``residual_scale`` times its actions (``agents.residual.ResidualWrapper``); ``residual_base`` names
 the base: ``controller`` (the paper's controller, the default) or ``oracle`` (the privileged
-oracle, for a privileged reference policy).
+oracle, for a privileged reference policy); ``residual_gate: after_backoff`` lets the correction act
+only from the oracle's first back-off of an episode, and ``residual_opening: true`` corrects the
+opening too (``agents.residual``).
 
 RL fine-tuning of a ``berry distill`` student: ``history: N`` wraps every env in Gymnasium's
 ``FrameStackObservation(env, N, padding_type="reset")`` and ``FlattenObservation`` (the student's
@@ -66,7 +68,8 @@ from berry_env.vector import DEFAULT_POLL_S, PIPE_ERRORS, check_poll_s
 
 TRAIN_KEYS = {
     "algo", "env_id", "env_kwargs", "n_envs", "vec_env", "seed", "eval_seed", "eval_episodes", "eval_freq",
-    "total_timesteps", "checkpoint_freq", "residual", "residual_scale", "residual_base", "policy", "policy_kwargs",
+    "total_timesteps", "checkpoint_freq", "residual", "residual_scale", "residual_base", "residual_gate", "residual_opening",
+    "policy", "policy_kwargs",
     "hyperparams",
     "out_dir", "device", "torch_threads", "worker_poll_s", "history", "init_from", "init_log_std",
     "value_warmup_steps",
@@ -113,6 +116,8 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("residual", False)
     cfg.setdefault("residual_scale", 0.5)
     cfg.setdefault("residual_base", "controller")
+    cfg.setdefault("residual_gate", "always")
+    cfg.setdefault("residual_opening", False)
     cfg.setdefault("policy", "MlpPolicy")
     cfg.setdefault("policy_kwargs", {})
     cfg.setdefault("hyperparams", {})
@@ -127,10 +132,16 @@ def load_config(path: str | Path) -> dict:
         raise ValueError(f"{path}: init_from (a berry distill student) needs algo: ppo, got {cfg['algo']!r}")
     if cfg.get("init_log_std") is not None and not isinstance(cfg["init_log_std"], (int, float)):
         raise ValueError(f"{path}: init_log_std must be a number, got {cfg['init_log_std']!r}")
-    from agents.residual import RESIDUAL_BASES
+    from agents.residual import RESIDUAL_BASES, check_gate
 
     if cfg["residual_base"] not in RESIDUAL_BASES:
         raise ValueError(f"{path}: residual_base must be one of {RESIDUAL_BASES}, got {cfg['residual_base']!r}")
+    try:
+        check_gate(cfg["residual_gate"], cfg["residual_base"])
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    if not isinstance(cfg["residual_opening"], bool):
+        raise ValueError(f"{path}: residual_opening must be true or false, got {cfg['residual_opening']!r}")
     if cfg["vec_env"] not in ("subproc", "dummy"):
         raise ValueError(f"{path}: vec_env must be 'subproc' or 'dummy', got {cfg['vec_env']!r}")
     try:
@@ -141,15 +152,16 @@ def load_config(path: str | Path) -> dict:
 
 
 def make_env(env_id: str, env_kwargs: dict, residual: bool, residual_scale: float, history: int | None = None,
-             residual_base: str = "controller"):
+             residual_base: str = "controller", residual_gate: str = "always", residual_opening: bool = False):
     """One env, as a top-level function so that SubprocVecEnv workers can rebuild it; with
-    ``residual``, seen through ``agents.residual.ResidualWrapper`` on ``residual_base``; with
+    ``residual``, seen through ``agents.residual.ResidualWrapper`` on ``residual_base`` (with its
+    ``residual_gate`` and ``residual_opening``); with
     ``history``, its last ``history`` observations flat (``agents.distill.HistoryPolicy``'s input)."""
     env = gym.make(env_id, **env_kwargs)
     if residual:
         from agents.residual import ResidualWrapper
 
-        env = ResidualWrapper(env, residual_scale, residual_base)
+        env = ResidualWrapper(env, residual_scale, residual_base, residual_gate, residual_opening)
     if history:
         from gymnasium.wrappers import FlattenObservation, FrameStackObservation
 
@@ -164,7 +176,8 @@ def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None, f
     from agents.vec_env import PollingSubprocVecEnv
 
     fn = functools.partial(make_env, cfg["env_id"], cfg["env_kwargs"], cfg["residual"], cfg["residual_scale"],
-                           cfg.get("history"), cfg.get("residual_base", "controller"))
+                           cfg.get("history"), cfg.get("residual_base", "controller"),
+                           cfg.get("residual_gate", "always"), cfg.get("residual_opening", False))
     cls, kwargs = DummyVecEnv, None
     if cfg["vec_env"] == "subproc" and (n_envs > 1 or force_subproc):
         cls, kwargs = PollingSubprocVecEnv, {"poll_s": cfg.get("worker_poll_s", DEFAULT_POLL_S)}

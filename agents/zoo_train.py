@@ -81,7 +81,12 @@ def zoo_hyperparams(cfg: dict) -> dict:
     if cfg["env_kwargs"]:
         hp["env_kwargs"] = dict(cfg["env_kwargs"])
     if cfg["residual"]:
-        hp["env_wrapper"] = [{RESIDUAL_WRAPPER: {"scale": cfg["residual_scale"], "base": cfg["residual_base"]}}]
+        wrapper = {"scale": cfg["residual_scale"], "base": cfg["residual_base"]}
+        if cfg.get("residual_gate", "always") != "always":
+            wrapper["gate"] = cfg["residual_gate"]
+        if cfg.get("residual_opening"):
+            wrapper["opening"] = True
+        hp["env_wrapper"] = [{RESIDUAL_WRAPPER: wrapper}]
     hp["monitor_kwargs"] = MONITOR_KWARGS
     return hp
 

@@ -53,12 +53,18 @@ MAX_STEPS = 150
 random episode or a Harvest row is cut there): enough for contacts, cuts and tears to happen."""
 
 
+GATED_SEED = 10
+"""A PickDense seed in whose episode the oracle backs off (five times, and then picks), so that a
+residual policy gated on the oracle's first back-off (``agents.residual``) acts in it."""
+
+
 def cases() -> list[dict]:
     """The episodes every variant runs: each id with seeded random actions that never cut (two
     seeds, ``MAX_STEPS`` steps of pushing through the plant) and with its scripted controller;
     each Pick id with the oracle; PickDense with each shipped policy (``agents/policies/*.zip``,
     through the evaluator's default, CPU-independent inference, on the observation its config
-    names) and with the depth, privileged and two-camera observations."""
+    names; a gated residual policy also on ``GATED_SEED``) and with the depth, privileged and two-camera
+    observations."""
     import berry_env
 
     out = []
@@ -68,12 +74,15 @@ def cases() -> list[dict]:
         out.append({"env_id": env_id, "policy": "baseline", "seed": 2, "env_kwargs": {}})
         if env_id in berry_env.PICK_ENV_IDS:
             out.append({"env_id": env_id, "policy": "oracle", "seed": 3, "env_kwargs": {}})
+    from agents.algorithms import model_config
     from agents.registry import policy_env_kwargs
 
     dense = "berry_env/PickDense-v0"
     for k, zip_path in enumerate(sorted((ROOT / "agents" / "policies").glob("*.zip"))):
         name = f"agents/policies/{zip_path.name}"  # on the observation its config names
         out.append({"env_id": dense, "policy": name, "seed": 6 + k, "env_kwargs": policy_env_kwargs(name)})
+        if model_config(str(zip_path)).get("residual_gate", "always") != "always":  # an episode its gate opens in
+            out.append({"env_id": dense, "policy": name, "seed": GATED_SEED, "env_kwargs": policy_env_kwargs(name)})
     out.append({"env_id": dense, "policy": "random-no-cut", "seed": 4, "env_kwargs": {"obs_mode": "depth"}})
     out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "privileged"}})
     out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "cameras"}})

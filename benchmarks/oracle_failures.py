@@ -18,7 +18,8 @@ and the oracle's flags when it ended:
 * ``time limit, closed``: the fingers closed, never back within the cut tolerance of the aim;
 * ``other``: anything else (a cut whose berry did not reach the container).
 
-Each class also gets the median number of back-offs its episodes started.  Then each scripted
+Each class also gets the median number of back-offs its episodes started, and the report says in
+how many episodes the oracle backs off at all and how many of those it picks.  Then each scripted
 variant of the oracle (``VARIANTS``, each a change aimed at one class) runs on the same episodes
 and is compared with the oracle episode by episode (an exact paired test): a variant that picks no
 more than the oracle shows that the class it aims at is not fixed by that change.  The variants
@@ -65,8 +66,7 @@ class RecordingOracle(OraclePolicy):
 
     def __init__(self, env, **options) -> None:
         super().__init__(env, **options)
-        self.backoffs = 0
-        self.last_flags = np.zeros(3, dtype=np.float32)
+        self.reset()
 
     def reset(self, index: int = 0) -> None:
         super().reset(index)
@@ -192,7 +192,10 @@ def main(argv=None) -> int:
     print(f"`python benchmarks/oracle_failures.py --env {args.env} --episodes {args.episodes} --seed {args.seed}`: "
           f"{time.time() - t0:.0f} s\n")
     picks = sum(r["damage_free_success"] for r in oracle)
-    print(f"The oracle picks {picks} of {len(oracle)} without damage. Its misses:\n")
+    backing = [r for r in oracle if r["backoffs"]]
+    backing_picks = sum(r["damage_free_success"] for r in backing)
+    print(f"The oracle picks {picks} of {len(oracle)} without damage. It backs off at least once in "
+          f"{len(backing)} episodes and picks {backing_picks} of them. Its misses:\n")
     print("| miss | episodes | back-offs started, median |")
     print("|---|---:|---:|")
     classes = []
@@ -216,6 +219,7 @@ def main(argv=None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({
             "env_id": args.env, "seed": args.seed, "episodes": args.episodes, "oracle_damage_free": picks,
+            "episodes_backing_off": len(backing), "backing_off_damage_free": backing_picks,
             "misses": classes, "variants": variants,
             "oracle_records": [{k: r[k] for k in ("seed", "damage_free_success", "miss", "backoffs", "episode_hash")}
                                for r in oracle],

@@ -18,9 +18,9 @@ base (``--base``: the paper's controller, the default, or the privileged oracle)
   the result does not depend on how episodes are split over workers);
 
 each compared with the plain base episode by episode (``paired_comparison``).  Then the
-corrections of the residual models ``--measure`` (default: every shipped residual policy) are
-measured over ``--measure-episodes`` of the same episodes: the mean absolute correction, as a share
-of its range and in mm/s.
+corrections of the mount's motion by the residual models ``--measure`` (default: every shipped
+residual policy on that base) are measured over ``--measure-episodes`` of the same episodes: the
+mean absolute correction, as a share of its range and in mm/s.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
+from agents.algorithms import model_config
 from agents.bench import BENCH_SEED, shipped_policies
 from agents.evaluation import paired_comparison, run_episode
 from agents.registry import make_policy, policy_env_kwargs
@@ -99,9 +100,10 @@ def _run(job: tuple) -> list[dict]:
 
 
 def correction_size(path: Path, env_id: str, seeds: list[int]) -> dict:
-    """The mean absolute correction of residual model ``path`` over every step of the episodes
-    ``seeds`` (on the observation its config names): as a share of the correction range, and in
-    mm/s; {} for a model that is not a residual one."""
+    """The mean absolute correction of the mount's motion (actions 0-2) by residual model ``path``
+    over every step of the episodes ``seeds`` at which it is asked (on the observation its config
+    names; a gated model only once its gate is open): as a share of the correction range, and in
+    mm/s, None if it was never asked; {} for a model that is not a residual one."""
     env = gym.make(env_id, **policy_env_kwargs(str(path)))
     try:
         agent = make_policy(str(path), env)
@@ -112,16 +114,17 @@ def correction_size(path: Path, env_id: str, seeds: list[int]) -> dict:
 
         def recording(obs, deterministic=True):
             residual, state = predict(obs, deterministic=deterministic)
-            seen.append(np.abs(np.asarray(residual, dtype=float)))
+            seen.append(np.abs(np.asarray(residual, dtype=float)[:RESIDUAL_DIMS]))
             return residual, state
 
         agent.model.predict = recording
         for s in seeds:
             run_episode(env, agent, s)
-        share = float(np.mean(seen))
+        share = float(np.mean(seen)) if seen else None
         speed = env.unwrapped.mount_spec.search_speed
         return {"policy": path.stem, "steps": len(seen), "mean_abs_correction": share,
-                "mean_abs_correction_mm_s": share * agent.scale * speed * 1000.0, "scale": agent.scale}
+                "mean_abs_correction_mm_s": None if share is None else share * agent.scale * speed * 1000.0,
+                "scale": agent.scale}
     finally:
         env.close()
 
@@ -168,14 +171,21 @@ def main(argv=None) -> int:
                      "vs_base": c, "episodes_differing": differ})
         vs = "-" if sigma is None else f"+{c['only_policy']} / -{c['only_reference']} (p = {c['p_value']:.2g})"
         print(f"| {name} | {picks}/{len(recs)} = {picks / len(recs):.1%} | {vs} | {differ} |")
-    measured = shipped_policies() if args.measure is None else [Path(p) for p in args.measure]
+    if args.measure is None:  # the shipped residual policies on this base
+        measured = [p for p in shipped_policies() if model_config(str(p)).get("residual_base", "controller") == args.base]
+    else:
+        measured = [Path(p) for p in args.measure]
     measure_seeds = seeds[:args.measure_episodes]
     sizes = [s for s in (correction_size(p, args.env, measure_seeds) for p in measured) if s]
     print(f"\nThe residual policies' corrections over episodes {measure_seeds[0]}..{measure_seeds[-1]}:\n")
     print("| policy | steps | mean absolute correction (share of its range) | in mm/s |")
     print("|---|---:|---:|---:|")
     for s in sizes:
-        print(f"| {s['policy']} | {s['steps']} | {s['mean_abs_correction']:.3f} | {s['mean_abs_correction_mm_s']:.2f} |")
+        if s["mean_abs_correction"] is None:
+            print(f"| {s['policy']} | 0 | - | - |")
+        else:
+            print(f"| {s['policy']} | {s['steps']} | {s['mean_abs_correction']:.3f} | "
+                  f"{s['mean_abs_correction_mm_s']:.2f} |")
     if args.json:
         Path(args.json).write_text(json.dumps({"runs": rows, "corrections": sizes}, indent=2))
     return 0

@@ -175,13 +175,28 @@ def _eval(args: argparse.Namespace) -> int:
     """Evaluate a policy over seeded episodes and print/write its metrics."""
     import json
 
-    from agents.evaluation import evaluate, markdown_table, write_json
+    from agents.evaluation import evaluate, markdown_table, paired_comparison, write_json
 
     env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
     options = json.loads(args.policy_options) if args.policy_options else {}
+    reference = None
+    if args.paired_with:  # read it first: a wrong file fails before the episodes run
+        with open(args.paired_with, encoding="utf-8") as fh:
+            reference = json.load(fh)
+        if reference.get("env_id") != args.env or "episodes_detail" not in reference:
+            raise SystemExit(f"berry eval: --paired-with {args.paired_with} must be a berry eval --json file of "
+                             f"{args.env}, got env {reference.get('env_id')!r}")
     result = evaluate(args.policy, args.env, args.episodes, args.seed, args.workers, env_kwargs, progress=True,
                       ray=args.ray, policy_options=options)
     print(markdown_table([result]))
+    if reference is not None:
+        try:
+            paired = paired_comparison(result["episodes_detail"], reference["episodes_detail"])
+        except ValueError as exc:
+            raise SystemExit(f"berry eval: --paired-with {args.paired_with}: {exc}") from None
+        result["paired_with"] = {"file": args.paired_with, "policy": reference.get("policy"), **paired}
+        print(f"damage-free, paired with {reference.get('policy')} ({args.paired_with}): "
+              f"+{paired['only_policy']} / -{paired['only_reference']} (p = {paired['p_value']:.2g})")
     if args.json:
         write_json(result, args.json)
         print(f"wrote {args.json}")
@@ -278,6 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--env-kwargs", default=None, help='JSON dict of gym.make kwargs, e.g. \'{"neighbours": [8, 9]}\'')
     ev.add_argument("--policy-options", default=None,
                     help='JSON dict of the policy\'s options, e.g. \'{"sample": true}\' for an RLlib checkpoint')
+    ev.add_argument("--paired-with", default=None, metavar="JSON",
+                    help="another berry eval --json file of the same env and seeds: print (and write) the "
+                         "exact paired comparison of the two runs' damage-free picks")
     ev.set_defaults(func=_eval)
     from agents.bench import BENCH_SEED
 

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 import berry_env  # noqa: F401
-from agents.evaluation import evaluate
+from agents.evaluation import evaluate, run_episode
 from agents.registry import make_policy
 from agents.residual import ResidualAgent, ResidualWrapper
 
@@ -235,6 +235,83 @@ def test_a_residual_model_on_the_oracle_loads_as_a_residual_agent_on_the_oracle(
             break
 
 
+def test_gated_residual_starts_at_the_oracles_first_backoff():
+    """``gate="after_backoff"``: the wrapper plays the oracle alone until it first backs off,
+    skipping the episodes that end before (seed 2,100,000's has no back-off), so the agent's first
+    observation shows the oracle backing off; with ``opening`` the correction has four actions, the
+    fourth added to the oracle's opening."""
+    from agents.residual import combine
+
+    env = ResidualWrapper(gym.make("berry_env/PickDense-v0", obs_mode="privileged"), scale=0.3, base="oracle",
+                          gate="after_backoff", opening=True)
+    n = env.env.observation_space.shape[0]
+    assert env.action_space.shape == (4,)
+    obs, _ = env.reset(seed=2_100_000)
+    assert env.skipped_episodes >= 1
+    assert obs[n + 1] == 1.0  # the oracle's "backing off" flag
+    base_action = obs[n + 3:]
+    np.testing.assert_array_equal(combine(base_action, np.array([0.0, 0.0, 0.0, 1.0]), 0.3, 4)[3],
+                                  np.float32(np.clip(base_action[3] + np.float32(0.3), -1.0, 1.0)))
+    with pytest.raises(ValueError, match="residual action must be 4"):
+        env.step(np.zeros(3))
+
+
+def test_gated_residual_agent_is_the_oracle_until_its_first_backoff():
+    """A gated ``ResidualAgent`` (random corrections) plays an episode without a back-off (seed
+    2,100,001) as the oracle does, bit for bit, and is asked for a correction only from the oracle's
+    first back-off of an episode that has one (seed 2,100,023)."""
+    from baselines.oracle import OraclePolicy
+
+    class Random:
+        def __init__(self):
+            self.rng, self.seen = np.random.default_rng(0), []
+
+        def predict(self, obs, deterministic=True):
+            self.seen.append(np.array(obs))
+            return self.rng.uniform(-1.0, 1.0, 4).astype(np.float32), None
+
+    env = gym.make("berry_env/PickDense-v0", obs_mode="privileged")
+    n = env.observation_space.shape[0]
+    model = Random()
+    agent = ResidualAgent(model, env, 0.3, base="oracle", gate="after_backoff", opening=True)
+    oracle = OraclePolicy(env)
+    quiet, agent_quiet = run_episode(env, oracle, 2_100_001), run_episode(env, agent, 2_100_001)
+    assert agent_quiet["episode_hash"] == quiet["episode_hash"] and not model.seen
+    backing, agent_backing = run_episode(env, oracle, 2_100_023), run_episode(env, agent, 2_100_023)
+    assert agent_backing["episode_hash"] != backing["episode_hash"]
+    assert model.seen[0][n + 1] == 1.0 and 0 < len(model.seen) < agent_backing["steps"]
+
+
+def test_residual_gate_and_opening_are_checked(tmp_path):
+    from agents.train import load_config
+
+    with pytest.raises(ValueError, match="residual gate must be one of .*'sometimes'"):
+        ResidualWrapper(gym.make("berry_env/PickIsolated-v0"), scale=0.2, base="oracle", gate="sometimes")
+    with pytest.raises(ValueError, match="'after_backoff' needs residual base 'oracle', got 'controller'"):
+        ResidualAgent(None, gym.make("berry_env/PickIsolated-v0"), 0.2, gate="after_backoff")
+    with pytest.raises(ValueError, match="smoke.yaml: residual gate 'after_backoff' needs residual base 'oracle'"):
+        load_config(_smoke_config(tmp_path, residual_gate="after_backoff"))
+    with pytest.raises(ValueError, match="residual_opening must be true or false, got 'yes'"):
+        load_config(_smoke_config(tmp_path, residual_opening="yes"))
+
+
+def test_a_gated_residual_model_trains_saves_and_loads_with_its_gate(tmp_path):
+    """``residual_gate: after_backoff`` and ``residual_opening: true`` train, are saved in the run's
+    config and come back through ``make_policy`` as a gated agent correcting the opening too."""
+    from agents.train import load_config, train
+
+    cfg = load_config(_smoke_config(tmp_path, env_id="berry_env/PickDense-v0", env_kwargs={"obs_mode": "privileged"},
+                                    residual_base="oracle", residual_gate="after_backoff", residual_opening=True,
+                                    n_envs=1, vec_env="dummy", total_timesteps=128, eval_freq=10_000,
+                                    checkpoint_freq=10_000,
+                                    hyperparams={"n_steps": 64, "batch_size": 32, "n_epochs": 1}))
+    run = train(cfg, progress_bar=False)
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert (saved["residual_gate"], saved["residual_opening"]) == ("after_backoff", True)
+    agent = make_policy(str(run / "model.zip"), gym.make("berry_env/PickDense-v0", obs_mode="privileged"))
+    assert isinstance(agent, ResidualAgent) and (agent.gate, agent.dims) == ("after_backoff", 4)
+
+
 def test_residual_base_is_checked():
     with pytest.raises(ValueError, match="residual base must be one of .*'teacher'"):
         ResidualWrapper(gym.make("berry_env/PickIsolated-v0"), scale=0.2, base="teacher")
@@ -298,8 +375,12 @@ def test_rl_zoo3_reads_the_hyperparameters_of_the_train_config(path, monkeypatch
     expected = {"n_envs": cfg["n_envs"], "n_timesteps": cfg["total_timesteps"], "policy": cfg["policy"],
                 **cfg["hyperparams"], "monitor_kwargs": MONITOR_KWARGS}
     if cfg["residual"]:
-        expected["env_wrapper"] = [{"agents.residual.ResidualWrapper": {"scale": cfg["residual_scale"],
-                                                                         "base": cfg["residual_base"]}}]
+        wrapper = {"scale": cfg["residual_scale"], "base": cfg["residual_base"]}
+        if cfg["residual_gate"] != "always":
+            wrapper["gate"] = cfg["residual_gate"]
+        if cfg["residual_opening"]:
+            wrapper["opening"] = True
+        expected["env_wrapper"] = [{"agents.residual.ResidualWrapper": wrapper}]
     if cfg["env_kwargs"]:
         expected["env_kwargs"] = cfg["env_kwargs"]
     policy_kwargs = hp.pop("policy_kwargs", "dict()")
@@ -491,6 +572,22 @@ def test_shipped_dense_policy_on_fixed_seeds(name, picks):
     policy = ROOT / "agents" / "policies" / f"{name}.zip"
     result = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1)
     assert sum(e["damage_free_success"] for e in result["episodes_detail"]) == picks
+
+
+def test_shipped_backoff_residual_on_fixed_seeds_is_the_oracle_but_where_it_backs_off():
+    """``ppo_dense_privileged_backoff`` (PPO correcting the oracle from its first back-off), on 40
+    fixed held-out PickDense seeds (2,100,000+), picks exactly 32 without damage, as measured on the
+    code as committed (the oracle 33), and its episodes are the oracle's on the same observation,
+    bit for bit, but for the four in which the oracle backs off (seeds 2,100,015, 023, 025 and
+    031)."""
+    policy = ROOT / "agents" / "policies" / "ppo_dense_privileged_backoff.zip"
+    mine = evaluate(str(policy), "berry_env/PickDense-v0", 40, seed=2_100_000, workers=1)["episodes_detail"]
+    oracle = evaluate("oracle", "berry_env/PickDense-v0", 40, seed=2_100_000, workers=1,
+                      env_kwargs={"obs_mode": "privileged"})["episodes_detail"]  # the policy's observation
+    assert sum(e["damage_free_success"] for e in mine) == 32
+    assert sum(e["damage_free_success"] for e in oracle) == 33
+    differ = [a["seed"] for a, b in zip(mine, oracle) if a["episode_hash"] != b["episode_hash"]]
+    assert differ == [2_100_015, 2_100_023, 2_100_025, 2_100_031]
 
 
 def test_bench_json_keeps_every_episode_and_check_reproduces_it(tmp_path):

@@ -197,6 +197,37 @@ def test_berry_eval_cli_writes_json(tmp_path):
     assert data["episodes"] == 3 and data["seed"] == 5 and data["policy"] == "random"
 
 
+def test_berry_eval_cli_pairs_two_runs(tmp_path):
+    """``--paired-with`` another run's JSON prints and writes the exact paired comparison of the two
+    runs on the same seeds (the controller against random actions on PickIsolated: it picks every
+    episode random actions miss); a file of another env is refused before any episode runs."""
+    import json
+    import subprocess
+    import sys
+
+    from agents.evaluation import paired_comparison
+
+    def run(policy, out, *extra):
+        return subprocess.run([sys.executable, "-m", "berry_cli", "eval", "--policy", policy, "--env",
+                               "berry_env/PickIsolated-v0", "--episodes", "3", "--seed", "5", "--json", str(out),
+                               *extra], capture_output=True, text=True)
+
+    random_run, baseline_run = tmp_path / "random.json", tmp_path / "baseline.json"
+    assert run("random", random_run).returncode == 0
+    done = run("baseline", baseline_run, "--paired-with", str(random_run))
+    assert done.returncode == 0, done.stderr
+    a, b = json.loads(baseline_run.read_text()), json.loads(random_run.read_text())
+    expected = paired_comparison(a["episodes_detail"], b["episodes_detail"])
+    assert a["paired_with"] == {"file": str(random_run), "policy": "random", **expected}
+    assert expected["only_policy"] >= 1  # the controller picks isolated berries, random actions do not
+    assert f"+{expected['only_policy']} / -{expected['only_reference']}" in done.stdout
+    b["env_id"] = "berry_env/PickDense-v0"
+    (tmp_path / "dense.json").write_text(json.dumps(b))
+    refused = run("baseline", tmp_path / "x.json", "--paired-with", str(tmp_path / "dense.json"))
+    assert refused.returncode != 0 and "must be a berry eval --json file of berry_env/PickIsolated-v0" in refused.stderr
+    assert not (tmp_path / "x.json").exists()
+
+
 def test_berry_paper_reduced_produces_every_key(tmp_path):
     from berry_cli.paper import run
 

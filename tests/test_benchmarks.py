@@ -92,6 +92,9 @@ def test_oracle_failures_classifies_the_oracles_misses_and_pairs_its_variants(tm
     # every miss is in exactly one class, a pick in none
     assert sum(c["episodes"] for c in figures["misses"]) == 4 - picks
     assert all((r["miss"] is None) == r["damage_free_success"] for r in oracle)
+    backing = [r for r in oracle if r["backoffs"]]
+    assert figures["episodes_backing_off"] == len(backing)
+    assert figures["backing_off_damage_free"] == sum(r["damage_free_success"] for r in backing)
     (late,) = figures["variants"]
     c = late["vs_oracle"]
     assert late["variant"] == "late-opening" and c["only_policy"] - c["only_reference"] == late["damage_free"] - picks
