@@ -53,6 +53,14 @@ def paired_comparison(records: list[dict], reference: list[dict], key: str = "da
     return {"key": key, "only_policy": only, "only_reference": only_ref, "p_value": mcnemar_exact_p(only, only_ref)}
 
 
+def format_paired(comparison: dict | None) -> str:
+    """A :func:`paired_comparison` as the tables print it: ``+only / -only_reference (p = ...)``, or
+    ``-`` for None."""
+    if comparison is None:
+        return "-"
+    return f"+{comparison['only_policy']} / -{comparison['only_reference']} (p = {comparison['p_value']:.2g})"
+
+
 
 @dataclass
 class EvaluationJob:
@@ -208,8 +216,7 @@ def markdown_table(results: list[dict]) -> str:
     paired_camera = any("vs_camera_baseline" in r for r in results)
 
     def vs(r, key="vs_baseline"):
-        c = r.get(key)
-        return "-" if c is None else f"+{c['only_policy']} / -{c['only_reference']} (p = {c['p_value']:.2g})"
+        return format_paired(r.get(key))
 
     lines = [
         "| env | policy | episodes | success [95 % CI] | damage-free success | damage | wrong berries | stem length [mm] | time per berry [s] |"

@@ -18,10 +18,11 @@ Two options change what the correction acts on:
 
 * ``gate``: ``"always"`` (the default), or ``"after_backoff"`` (the oracle base only): the
   correction acts from the step at which the oracle first backs off a target riding on the
-  gripper, and the oracle acts alone until then.  Most episodes (89 % of 300 PickDense training
-  episodes, seeds 5000+) never back off, and the oracle misses half of those that do (16 of 33);
-  gated, an episode with no back-off is the oracle's to the bit, and the agent learns only where
-  the oracle's own strategy runs out.  The wrapper plays each episode's steps before the gate
+  gripper, and the oracle acts alone until then.  Most episodes never back off, and the oracle
+  misses many of those that do (it backs off in 37 of 300 PickDense validation episodes and picks
+  23 of them: 14 of its 23 misses; ``python benchmarks/oracle_failures.py --variants``); gated, an
+  episode with no back-off is the oracle's to the bit, and the agent learns only where the
+  oracle's own strategy runs out.  The wrapper plays each episode's steps before the gate
   opens with the oracle alone and skips episodes that end before it does, so the agent's episodes
   start at the first back-off.
 * ``opening``: the correction also acts on the opening (action 3), so the agent can open the
@@ -51,7 +52,7 @@ RESIDUAL_GATES = ("always", "after_backoff")
 MAX_SKIPPED_EPISODES = 1000
 """How many episodes in a row a gated wrapper plays with the base alone, none opening the gate,
 before it stops with an error (ours: 1000 episodes without a back-off means the env has none to
-offer; PickDense backs off in about one episode in nine)."""
+offer; the oracle backs off in 37 of 300 PickDense validation episodes)."""
 
 
 class ControllerBase:
@@ -86,29 +87,20 @@ class OracleBase:
 
     def __init__(self, env) -> None:
         self.policy = OraclePolicy(env)
-        self.world = env.unwrapped.world
-        self.backed_off = False
-        self._scene = None  # the world's scene ``backed_off`` belongs to
 
     def reset(self) -> None:
         self.policy.reset()
-        self.backed_off = False
 
     def gate_open(self, gate: str) -> bool:
         """Whether the correction acts now: always, or (``"after_backoff"``) once the oracle has
         backed off in this episode (as of its last proposal)."""
-        return gate == "always" or self.backed_off
+        return gate == "always" or self.policy.backed_off()
 
     def propose(self, obs) -> tuple[np.ndarray, np.ndarray]:
         """(the oracle's action, its flags as 0/1: opened, backing off, closing) after this step's
         decision."""
-        if self.world.scene is not self._scene:  # a new episode, said or not (as the oracle's flags)
-            self._scene = self.world.scene
-            self.backed_off = False
         action, _ = self.policy.predict(obs)
-        flags = self.policy.flags()
-        self.backed_off = self.backed_off or bool(flags[1])
-        return action, flags
+        return action, self.policy.flags()
 
 
 _BASES = {"controller": ControllerBase, "oracle": OracleBase}

@@ -13,7 +13,7 @@ until it is back within the paper's 1.5 mm, and only then sends the cut.  It
 shows what the mechanism can do when perception is perfect; the paper's
 controller, which uses only the device's sensors, is in ``baselines/``.  It
 follows SB3's ``predict`` interface and keeps three flags per episode (opened,
-backing, closing), cleared when the env's world holds a new scene (and by
+backing, closing) and whether it has backed off yet, cleared when the env's world holds a new scene (and by
 ``episode_start`` or ``reset()``), so callers that never say an episode started
 still get a fresh one.
 """
@@ -137,16 +137,22 @@ class OraclePolicy:
         self._opened = False
         self._backing = False
         self._closing = False
+        self._backed_off = False
         self._scene = None  # the world's scene the flags belong to
 
     def reset(self, index: int = 0) -> None:
         """Start a new episode (the evaluator's hook; ``episode_start`` does the same)."""
-        self._opened = self._backing = self._closing = False
+        self._opened = self._backing = self._closing = self._backed_off = False
 
     def flags(self) -> np.ndarray:
         """The episode's flags as of the last ``predict``, 0 or 1 (float32): the fingers opened
         at the stop, backing off a lifted target, closing."""
         return np.array([self._opened, self._backing, self._closing], dtype=np.float32)
+
+    def backed_off(self) -> bool:
+        """Whether the oracle has backed off a lifted target at some step of this episode (as of
+        the last ``predict``)."""
+        return self._backed_off
 
     def cut_aim(self, error: np.ndarray | None = None) -> np.ndarray:
         """[m] where the gripper origin must be for the cutting plane to cut the target's peduncle
@@ -193,6 +199,7 @@ class OraclePolicy:
         if not self._closing:  # a target riding up on the gripper: back down until it hangs again
             lift = w.fruit_pose(0)[0][2] - w.rest_calyx(0)[2]
             self._backing = lift > (LIFT_BACKOFF / 2.0 if self._backing else LIFT_BACKOFF)
+            self._backed_off = self._backed_off or self._backing
             if self._backing:
                 action[:3] = (0.0, 0.0, -_BACKOFF_SPEED)
                 action[3], action[4] = servo, -1.0

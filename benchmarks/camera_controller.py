@@ -16,7 +16,7 @@ import argparse
 import json
 import time
 
-from agents.evaluation import evaluate, paired_comparison
+from agents.evaluation import evaluate, format_paired, paired_comparison
 
 ENV_ID = "berry_env/PickDense-v0"
 VARIANTS = (
@@ -50,7 +50,7 @@ def main() -> None:
     print("|---|---:|---:|")
     for row in rows:
         vs = row.get("vs_baseline")
-        paired = f"+{vs['only_policy']} / -{vs['only_reference']} (p = {vs['p_value']:.2g})" if vs else "-"
+        paired = format_paired(vs)
         print(f"| {row['variant']} | {row['damage_free']}/{args.episodes} = "
               f"{100.0 * row['damage_free'] / args.episodes:.1f} % | {paired} |")
     if args.json:

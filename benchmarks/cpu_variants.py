@@ -80,9 +80,10 @@ def cases() -> list[dict]:
     dense = "berry_env/PickDense-v0"
     for k, zip_path in enumerate(sorted((ROOT / "agents" / "policies").glob("*.zip"))):
         name = f"agents/policies/{zip_path.name}"  # on the observation its config names
-        out.append({"env_id": dense, "policy": name, "seed": 6 + k, "env_kwargs": policy_env_kwargs(name)})
-        if model_config(str(zip_path)).get("residual_gate", "always") != "always":  # an episode its gate opens in
-            out.append({"env_id": dense, "policy": name, "seed": GATED_SEED, "env_kwargs": policy_env_kwargs(name)})
+        kwargs = policy_env_kwargs(name)
+        gated = model_config(str(zip_path)).get("residual_gate", "always") != "always"
+        for seed in (6 + k, GATED_SEED) if gated else (6 + k,):  # a gated policy also where its gate opens
+            out.append({"env_id": dense, "policy": name, "seed": seed, "env_kwargs": kwargs})
     out.append({"env_id": dense, "policy": "random-no-cut", "seed": 4, "env_kwargs": {"obs_mode": "depth"}})
     out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "privileged"}})
     out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "cameras"}})

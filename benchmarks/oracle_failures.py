@@ -39,7 +39,7 @@ import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
-from agents.evaluation import paired_comparison, run_episode, split_seeds
+from agents.evaluation import format_paired, paired_comparison, run_episode, split_seeds
 from baselines.oracle import DEFAULT_MARGIN, OraclePolicy
 from berry_env.units import mm
 
@@ -214,8 +214,7 @@ def main(argv=None) -> int:
         left = {m: sum(1 for r in recs if r["miss"] == m) for m in MISS_CLASSES}
         variants.append({"variant": n, "damage_free": k, "episodes": len(recs), "vs_oracle": c, "misses": left})
         shown = ", ".join(f"{m} {v}" for m, v in left.items() if v)
-        print(f"| {n} | {k}/{len(recs)} = {k / len(recs):.1%} | +{c['only_policy']} / -{c['only_reference']} "
-              f"(p = {c['p_value']:.2g}) | {shown or '-'} |")
+        print(f"| {n} | {k}/{len(recs)} = {k / len(recs):.1%} | {format_paired(c)} | {shown or '-'} |")
     if args.json:
         Path(args.json).write_text(json.dumps({
             "env_id": args.env, "seed": args.seed, "episodes": args.episodes, "oracle_damage_free": picks,

@@ -37,7 +37,7 @@ import numpy as np
 import berry_env  # noqa: F401  (registers the ids)
 from agents.algorithms import model_config
 from agents.bench import BENCH_SEED, shipped_policies
-from agents.evaluation import paired_comparison, run_episode
+from agents.evaluation import format_paired, paired_comparison, run_episode
 from agents.registry import make_policy, policy_env_kwargs
 from agents.residual import RESIDUAL_DIMS, ResidualAgent
 
@@ -169,7 +169,7 @@ def main(argv=None) -> int:
         differ = sum(1 for a, b in zip(recs, plain) if a != b)
         rows.append({"run": name, "sigma": sigma, "noise_seed": k, "damage_free": picks, "episodes": len(recs),
                      "vs_base": c, "episodes_differing": differ})
-        vs = "-" if sigma is None else f"+{c['only_policy']} / -{c['only_reference']} (p = {c['p_value']:.2g})"
+        vs = "-" if sigma is None else format_paired(c)
         print(f"| {name} | {picks}/{len(recs)} = {picks / len(recs):.1%} | {vs} | {differ} |")
     if args.measure is None:  # the shipped residual policies on this base
         measured = [p for p in shipped_policies() if model_config(str(p)).get("residual_base", "controller") == args.base]

@@ -30,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401
-from agents.evaluation import paired_comparison, run_episode, split_seeds
+from agents.evaluation import format_paired, paired_comparison, run_episode, split_seeds
 from agents.stats import wilson_interval
 from baselines.oracle import RECENT_DETECTION, camera_target_error
 from berry_env import portable_math as pm
@@ -175,7 +175,7 @@ def main() -> None:
     print("|---|---:|---:|")
     for row in rows:
         vs = row.get("vs_exact")
-        paired = f"+{vs['only_policy']} / -{vs['only_reference']} (p = {vs['p_value']:.2g})" if vs else "-"
+        paired = format_paired(vs)
         lo, hi = row["ci95"]
         print(f"| {row['variant']} | {row['damage_free']}/{n} = {100.0 * row['damage_free'] / n:.1f} % "
               f"[{100 * lo:.1f}, {100 * hi:.1f}] | {paired} |")

@@ -175,7 +175,7 @@ def _eval(args: argparse.Namespace) -> int:
     """Evaluate a policy over seeded episodes and print/write its metrics."""
     import json
 
-    from agents.evaluation import evaluate, markdown_table, paired_comparison, write_json
+    from agents.evaluation import evaluate, format_paired, markdown_table, paired_comparison, write_json
 
     env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
     options = json.loads(args.policy_options) if args.policy_options else {}
@@ -195,8 +195,7 @@ def _eval(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise SystemExit(f"berry eval: --paired-with {args.paired_with}: {exc}") from None
         result["paired_with"] = {"file": args.paired_with, "policy": reference.get("policy"), **paired}
-        print(f"damage-free, paired with {reference.get('policy')} ({args.paired_with}): "
-              f"+{paired['only_policy']} / -{paired['only_reference']} (p = {paired['p_value']:.2g})")
+        print(f"damage-free, paired with {reference.get('policy')} ({args.paired_with}): {format_paired(paired)}")
     if args.json:
         write_json(result, args.json)
         print(f"wrote {args.json}")
