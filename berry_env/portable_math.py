@@ -128,6 +128,15 @@ def norm(v, axis: int = -1):
     return np.sqrt(np.add.reduce(v * v, axis=axis))
 
 
+def cross(a, b) -> np.ndarray:
+    """The cross product a x b of two 3-vectors, as a float64 array: ``np.cross``'s three
+    products and differences, in its order (the same bits), on Python floats, without NumPy's
+    per-call cost for one pair of vectors (about 25 us against 2 us)."""
+    a0, a1, a2 = (float(x) for x in a)
+    b0, b1, b2 = (float(x) for x in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def geomspace(start: float, stop: float, num: int) -> np.ndarray:
     """``num`` points from ``start`` to ``stop`` (both > 0, both included exactly) spaced evenly in
     log scale, as ``np.geomspace``."""

@@ -259,7 +259,8 @@ def test_detection_error_grows_with_occlusion():
 def test_culled_occlusion_rays_count_what_every_ray_against_every_body_counts(env_id, make_env):
     """The camera's occlusion count casts only the rays that pass some body's bounding sphere or
     the gripper's box, against those bodies only; it must equal the plain rule: cast every ray
-    against everything, and count those whose first hit is neither nothing nor the target."""
+    against everything, and count those whose first hit is neither nothing nor the target.  The
+    stream's count (no filter changed, every line cast against fruit, leaves and gripper) too."""
     env = make_env(env_id)
     checked = hidden_seen = 0
     for seed in range(12 if "Harvest" not in env_id else 4):
@@ -272,6 +273,7 @@ def test_culled_occlusion_rays_count_what_every_ray_against_every_body_counts(en
             first_hits = c.rayTestBatch([cam.tolist()] * len(pts), pts.tolist())
             plain = sum(1 for h in first_hits if h[0] not in (-1, world.berries[i].uid))
             assert world.count_blocked_lines(i, cam, pts, gripper_placed=True) == plain, (seed, i)
+            assert world.count_blocked_lines(i, cam, pts, gripper_placed=True, leave_filters=True) == plain, (seed, i)
             checked += 1
             hidden_seen += plain
     assert checked >= 12 and hidden_seen > 0  # the comparison saw hidden rays, not only clear views

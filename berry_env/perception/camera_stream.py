@@ -35,6 +35,7 @@ observation mode with the same seed and actions.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -250,19 +251,30 @@ def container_camera_position(mount_position: np.ndarray, geometry) -> np.ndarra
     return mount_position + np.array([0.0, 0.0, -geometry.container_height + CONTAINER_CAMERA_LIFT])
 
 
+@functools.lru_cache(maxsize=256)
+def _underside_grid(shape) -> tuple[float, np.ndarray, np.ndarray]:
+    """For a berry of ``shape``: the depth [m] below the calyx plane of the container camera's
+    sight-line plane (halfway from the shoulder to the tip) and the grid's offsets [m] across the
+    axis in that plane (``STREAM_SIGHT_COLUMNS`` and ``STREAM_SIGHT_ROWS`` of them, spanning
+    ``CONTAINER_SIGHT_SPREAD`` of the radius there each way); computed once per shape."""
+    depth = shape.shoulder_depth + 0.5 * (shape.length - shape.shoulder_depth)
+    radius = float(shape.radius_at_depth(depth))
+    u = np.linspace(-CONTAINER_SIGHT_SPREAD, CONTAINER_SIGHT_SPREAD, STREAM_SIGHT_COLUMNS) * radius
+    v = np.linspace(-CONTAINER_SIGHT_SPREAD, CONTAINER_SIGHT_SPREAD, STREAM_SIGHT_ROWS) * radius
+    u.flags.writeable = v.flags.writeable = False
+    return depth, u, v
+
+
 def underside_points(calyx: np.ndarray, axis: np.ndarray, shape) -> np.ndarray:
     """[m] the container camera's sight-line targets inside a berry with calyx ``calyx`` [m], unit
     axis ``axis`` (calyx to tip) and ``shape``: a ``STREAM_SIGHT_ROWS`` x ``STREAM_SIGHT_COLUMNS``
     grid in the plane normal to the axis halfway from the shoulder to the tip, spanning
     ``CONTAINER_SIGHT_SPREAD`` of the berry's radius there each way."""
-    depth = shape.shoulder_depth + 0.5 * (shape.length - shape.shoulder_depth)
-    radius = float(shape.radius_at_depth(depth))
-    helper = np.array([0.0, 1.0, 0.0]) if abs(axis[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    e1 = np.cross(axis, helper)
+    depth, u, v = _underside_grid(shape)
+    helper = (0.0, 1.0, 0.0) if abs(axis[1]) < 0.9 else (1.0, 0.0, 0.0)
+    e1 = pm.cross(axis, helper)
     e1 = e1 / pm.norm(e1)
-    e2 = np.cross(axis, e1)
-    u = np.linspace(-CONTAINER_SIGHT_SPREAD, CONTAINER_SIGHT_SPREAD, STREAM_SIGHT_COLUMNS) * radius
-    v = np.linspace(-CONTAINER_SIGHT_SPREAD, CONTAINER_SIGHT_SPREAD, STREAM_SIGHT_ROWS) * radius
+    e2 = pm.cross(axis, e1)
     centre = calyx + axis * depth
     return (centre + v[:, None, None] * e1 + u[None, :, None] * e2).reshape(-1, 3)
 

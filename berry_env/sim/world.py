@@ -413,8 +413,15 @@ class BerryWorld:
         collision world and puts it back, which drops its contact points (and the solver's warm
         start with them) and reorders the solver's work: the physics that follows differs in its
         last bits.  Detections during an episode (the camera stream) use this, so looking does
-        not change what happens; each line is then tested against every body of the mask instead
-        of the few in its way."""
+        not change what happens.  Every line is then cast, with no bounding-sphere culling:
+        Bullet 3.2.7's simple broadphase runs each ray's narrow phase against every body whatever
+        the ray's filter mask (measured: the same 13 us a ray past 30 spheres with a mask that
+        excludes them all as with one that includes them), so leaving a body out of the mask
+        saves nothing, and a line that meets no bounding volume finds nothing but the target
+        (a clear line either way); the culling's own arithmetic cost more than the rays it
+        saved (the lines of the stream's images nearly all pass the gripper's box)."""
+        if leave_filters:
+            return self._count_first_hits_not_target(index, cam, pts, gripper_placed)
         c = self.client
         calyx, axis, _ = self.fruit_states()
         others = [i for i in range(len(self.berries)) if i != index]
@@ -444,12 +451,6 @@ class BerryWorld:
             rays |= through
         if not rays.any():
             return 0
-        if leave_filters:
-            target = self.berries[index].uid
-            n = int(rays.sum())
-            hits = c.rayTestBatch([cam.tolist()] * n, pts[rays].tolist(),
-                                  collisionFilterMask=COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_in_way else 0))
-            return sum(1 for h in hits if h[0] not in (-1, target))
         left_out = [self.berries[index].uid] + [u for u, needed in zip(uids, meets.any(axis=0)) if not needed]
         mask = COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_in_way else 0)
         n = int(rays.sum())
@@ -461,6 +462,15 @@ class BerryWorld:
             for uid in left_out:
                 c.setCollisionFilterGroupMask(uid, -1, *self._filters[uid])
         return sum(1 for h in hits if h[0] != -1)
+
+    def _count_first_hits_not_target(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool) -> int:
+        """How many of the sight lines from ``cam`` [m] to ``pts`` [m] first meet a body other than
+        berry ``index``: fruit, leaves and, if ``gripper_placed``, the gripper (every line cast,
+        no collision filter changed; ``count_blocked_lines(..., leave_filters=True)``)."""
+        target = self.berries[index].uid
+        hits = self.client.rayTestBatch([cam.tolist()] * len(pts), pts.tolist(),
+                                        collisionFilterMask=COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_placed else 0))
+        return sum(1 for h in hits if h[0] not in (-1, target))
 
     # ----------------------------------------------------------------- reading
     def fruit_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
