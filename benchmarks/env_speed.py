@@ -25,6 +25,11 @@ the rounds.  Panda is measured again right before each berry row in every round,
 cancels the drift (the lowest and highest of those ratios are printed beside it); the
 Panda row gives the median of all its runs.
 
+Then where a PickDense-v0 motion step's CPU time goes (in the default mode and, when PickDense
+is measured, with both cameras), and what a camera's sight line costs with the streams' filter
+mask and with one that no body matches (Bullet's simple broadphase runs a ray's narrow phase
+against every body either way).
+
 Last, for Harvest-v0 and PickDense-v0 (when measured), Bullet's ``stepSimulation`` time per
 step with berries and leaves at rest allowed to fall asleep (as the world sets them) and with all
 of them kept awake: how cheap far berries are.
@@ -148,11 +153,12 @@ def sleeping_saves(env_id: str, steps: int, seed: int = 0) -> dict:
     return out
 
 
-def profile_step(env_id: str, steps: int, seed: int = 0) -> dict:
+def profile_step(env_id: str, steps: int, seed: int = 0, env_kwargs: dict | None = None) -> dict:
     """[us per env step] where a motion step's time goes (random motion, no cut): Bullet's
-    ``stepSimulation``, the ray casts (IR beams), the other PyBullet queries, and the Python rest.
-    CPU time of this process, measured by wrapping the env's Bullet client."""
-    env = gym.make(env_id)
+    ``stepSimulation``, the ray casts (IR beams, and the cameras' sight lines with a camera
+    ``obs_mode``), the other PyBullet queries, and the Python rest.  CPU time of this process,
+    measured by wrapping the env's Bullet client."""
+    env = gym.make(env_id, **(env_kwargs or {}))
     env.reset(seed=seed)
     env.action_space.seed(seed)
     client = env.unwrapped.world.client
@@ -179,6 +185,37 @@ def profile_step(env_id: str, steps: int, seed: int = 0) -> dict:
     row = {k: v / steps * 1e6 for k, v in spent.items()}
     row["Python (env, sensor model, reward)"] = (total - sum(spent.values())) / steps * 1e6
     row["total"] = total / steps * 1e6
+    return row
+
+
+NO_BODY_MASK = 1 << 30
+"""A ray filter mask that no body's collision group matches (the world's groups are
+``COLLIDE_DEFAULT``, ``COLLIDE_FRUIT``, ``COLLIDE_GROUND``, ``COLLIDE_LEAF``, Bullet's static 2, and 0)."""
+
+
+def ray_costs(steps: int = 40, seed: int = 0, repeats: int = 200) -> dict:
+    """[us per ray] the cameras' sight lines in a PickDense-v0 scene (``obs_mode="cameras"``,
+    after ``steps`` random motion steps), cast ``repeats`` times with the streams' filter mask
+    (fruit, leaves, gripper) and with one that no body matches: what a body left out of a ray's
+    mask saves in Bullet's simple broadphase.  CPU time."""
+    from berry_env.sim.world import COLLIDE_DEFAULT, COLLIDE_FRUIT, COLLIDE_LEAF
+
+    env = gym.make("berry_env/PickDense-v0", obs_mode="cameras")
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    _motion_steps(env, _motion_actions(env, steps))
+    u = env.unwrapped
+    client = u.world.client
+    row = {}
+    for camera, stream in (("platform camera", u.camera_stream), ("container camera", u.container_stream)):
+        cam, pts = stream.sight_points(u.world)
+        froms, tos = [cam.tolist()] * len(pts), pts.tolist()
+        for mask_name, mask in (("streams' mask", COLLIDE_FRUIT | COLLIDE_LEAF | COLLIDE_DEFAULT), ("no body", NO_BODY_MASK)):
+            t0 = time.process_time()
+            for _ in range(repeats):
+                client.rayTestBatch(froms, tos, collisionFilterMask=mask)
+            row[f"{camera}, {mask_name}"] = (time.process_time() - t0) / (repeats * len(pts)) * 1e6
+    env.close()
     return row
 
 
@@ -233,6 +270,20 @@ def main() -> None:
     print("|---|---:|---:|")
     for k, v in prof.items():
         print(f"| {k} | {v:.0f} | {v / prof['total'] * 100:.0f} % |")
+    prof_cameras, rays = None, None
+    if "berry_env/PickDense-v0" in args.env:
+        prof_cameras = profile_step("berry_env/PickDense-v0", min(args.steps, 2000), env_kwargs={"obs_mode": "cameras"})
+        print("\nberry_env/PickDense-v0 obs_mode=cameras, one motion step (random, no cut), CPU time:\n")
+        print("| part | us per step | share |")
+        print("|---|---:|---:|")
+        for k, v in prof_cameras.items():
+            print(f"| {k} | {v:.0f} | {v / prof_cameras['total'] * 100:.0f} % |")
+        rays = ray_costs()
+        print("\nA camera's sight line in a PickDense-v0 scene, CPU time per ray, by the ray's filter mask:\n")
+        print("| sight lines, mask | us per ray |")
+        print("|---|---:|")
+        for k, v in rays.items():
+            print(f"| {k} | {v:.1f} |")
     sleep_rows = [sleeping_saves(env_id, min(args.steps, 3000)) for env_id in ("berry_env/Harvest-v0", "berry_env/PickDense-v0")
                   if env_id in args.env]
     if sleep_rows:
@@ -246,7 +297,8 @@ def main() -> None:
           f"{'FAILED for ' + ', '.join(unstable) if unstable else 'ok'}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"rows": rows, "profile_us_per_step": prof, "sleeping": sleep_rows}, fh, indent=2)
+            json.dump({"rows": rows, "profile_us_per_step": prof, "profile_cameras_us_per_step": prof_cameras,
+                       "ray_cost_us": rays, "sleeping": sleep_rows}, fh, indent=2)
 
 
 if __name__ == "__main__":

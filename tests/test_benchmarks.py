@@ -34,6 +34,8 @@ def test_env_speed_measures_every_id_in_rounds(tmp_path):
     assert {r["env_id"] for r in figures["sleeping"]} == {"berry_env/Harvest-v0", "berry_env/PickDense-v0"}
     assert all(r["sleeping_us"] > 0 and r["awake_us"] > 0 for r in figures["sleeping"])
     assert "| part | us per step | share |" in text
+    assert "obs_mode=cameras, one motion step" in text and figures["profile_cameras_us_per_step"]["rayTestBatch"] > 0
+    assert len(figures["ray_cost_us"]) == 4 and all(v > 0 for v in figures["ray_cost_us"].values())
     assert "berry stability" in text
 
 
@@ -107,6 +109,42 @@ def test_oracle_failures_classifies_the_oracles_misses_and_pairs_its_variants(tm
         env.close()
     assert plain["episode_hash"] == oracle[0]["episode_hash"]
     assert "| miss | episodes | back-offs started, median |" in text and "| late-opening |" in text
+
+
+def test_student_failures_plays_the_students_episodes_and_lets_the_teacher_take_over(tmp_path):
+    """The shipped camera student on two PickIsolated bench seeds: 2,000,053, which it misses at the
+    time limit with the teacher closing and the fingers held part-open, and 2,000,054, which it
+    picks; the episodes are berry eval's, to the bit (the bench's hashes)."""
+    import gymnasium as gym
+
+    from agents.evaluation import run_episode
+    from agents.registry import make_policy
+
+    policy = "agents/policies/student_dense_cameras.zip"
+    text, figures = _run("student_failures.py", "--env", "berry_env/PickIsolated-v0", "--episodes", "2",
+                         "--seed", "2000053", "--workers", "1", tmp_path=tmp_path)
+    assert figures["teacher"] == "oracle" and figures["teacher_options"]["target_from"] == "cameras"
+    (env_figures,) = figures["envs"]
+    miss, pick = env_figures["records"]
+    assert (miss["seed"], pick["seed"]) == (2_000_053, 2_000_054)
+    assert env_figures["damage_free"] == 1 and pick["damage_free_success"] and pick["miss"] is None
+    assert pick["teacher_takeover"] is None  # only a miss is handed over
+    assert miss["miss"] == "time limit, closed" and miss["steps"] == 300
+    # the teacher closed while the student acted; the student's opening command then stayed short
+    # of the teacher's -1, and the servo never read closed (0.6 deg), so the teacher never cut
+    assert miss["teacher_closing_steps"] > 100 and -0.9 < miss["closing_opening_mean"] < -0.3
+    assert miss["servo_deg_at_end"] > 1.0
+    assert miss["teacher_cut_labels"] >= 1  # the teacher's label was a cut at some step; the student did not cut
+    assert miss["teacher_takeover"] is True  # from the student's state at step 100 the teacher picks
+    row = next(r for r in env_figures["misses"] if r["miss"] == "time limit, closed")
+    assert (row["episodes"], row["takeover_tried"], row["takeover_picked"]) == (1, 1, 1)
+    env = gym.make("berry_env/PickIsolated-v0", obs_mode="cameras")
+    try:
+        plain = run_episode(env, make_policy(policy, env), 2_000_053)
+    finally:
+        env.close()
+    assert plain["episode_hash"] == miss["episode_hash"]
+    assert "| time limit, closed | 1 | 1 |" in text
 
 
 def test_oracle_failures_classify_puts_a_record_in_one_class():

@@ -47,11 +47,12 @@ from berry_env.perception.camera import CAMERA_OFFSET, Detection, sight_lines
 STREAM_SIGHT_ROWS = 4
 STREAM_SIGHT_COLUMNS = 4
 """[-] rows and columns of the stream's sight-line grid: 16 lines, where the first look casts 48.
-Ours, for speed: Bullet's simple broadphase tests every ray against every body, so rays are dear
-in a PickDense scene; with 24 lines PickDense-v0 with the stream ran at 0.96x Panda's steps/s
-(``python benchmarks/env_speed.py --env berry_env/PickDense-v0``, random motion without the
-cut, 2026-12-17), with 16 at 1.36x (docs/performance.md).  16 resolve the hidden fraction to
-1/16."""
+Ours, for speed: Bullet's simple broadphase tests every ray against every body, so rays were dear
+in a PickDense scene when they were cast in the physics world; with 24 lines PickDense-v0 with the
+stream ran at 0.96x Panda's steps/s (``python benchmarks/env_speed.py --env berry_env/PickDense-v0``,
+random motion without the cut, 2026-12-17), with 16 at 1.36x (docs/performance.md).  16 resolve
+the hidden fraction to 1/16.  (The lines are now cast in ``berry_env.sim.sight_world``, which is
+cheaper per line; the count stays as chosen, since the shipped camera student was trained on it.)"""
 
 STREAM_SIGHT_INSET = 0.1
 """[-] the sight lines end this share of the way from the target's camera-facing surface to its

@@ -32,6 +32,7 @@ from berry_env import portable_math as pm
 from berry_env.sim.bullet import BulletClient, connect, pybullet
 from berry_env.gripper.geometry import GripperGeometry
 from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, TRAPDOOR_LINK, GripperBody
+from berry_env.sim.sight_world import SightWorld
 from berry_env.sim.plant import (
     REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, create_leaf_body, leaf_bounding_radius,
     park, place_berry, place_leaf,
@@ -76,6 +77,9 @@ punnet's arrives at 1.3 m/s, 11 mm per physics step, and 30 mm is about three of
 _GRIPPER_PARK = np.array([-5.0, -5.0, 1.0])
 """[m] where the gripper waits between episodes: away from every other body (see ``_recycle``)."""
 _NO_WORKSPACE = (np.full(3, -np.inf), np.full(3, np.inf))
+_GRIPPER_COLLIDING_LINKS = (BODY_LINK, *FINGER_LINKS, TRAPDOOR_LINK)
+"""The gripper's links that collide (the body, the fingers, the trapdoor); the others carry no shape or
+a filtered-out marker (``GripperBody``)."""
 _GROUND_HALF = [1.0, 1.0, 0.1]
 """[m] half extents of the ground box (see ``_build``)."""
 _GUTTER_HALF = [0.6, GUTTER_WIDTH / 2.0, GUTTER_DEPTH / 2.0]
@@ -217,6 +221,10 @@ class BerryWorld:
         self.berries: list[BerryBody] = []
         self.leaves: list[tuple[int, int]] = []
         self.sim_time = 0.0
+        self.pose_version = 0
+        """Counts the changes of the bodies' poses (each physics update, a reset, a placed
+        gripper, a released or moved berry): what has not changed it has not moved anything."""
+        self._sight: SightWorld | None = None
         self.closed = False
         self.allow_sleeping = True
         """Whether berries and leaves at rest may fall asleep (from an episode's second period on).
@@ -257,7 +265,7 @@ class BerryWorld:
         self._shoulder_depths = np.array([b.spec.shape.shoulder_depth for b in self.berries])
         self._anchors = np.array([b.spec.anchor for b in self.berries])
         self._stem_lengths = np.array([b.spec.stem_length for b in self.berries])
-        self._fruit_cache = None
+        self._poses_changed()
         self.leaf_uids = {uid for uid, _ in self.leaves}
         if self.mirror is not None:
             if punnet:
@@ -271,6 +279,12 @@ class BerryWorld:
         self.gripper.reset(start, workspace_low, workspace_high)
         self.gripper.command(np.zeros(3), 0.0)
         self._joints = self.gripper.joint_positions()
+        self._poses_changed()
+
+    def _poses_changed(self) -> None:
+        """Bodies have moved: drop the cached fruit poses and count the change (``pose_version``)."""
+        self._fruit_cache = None
+        self.pose_version += 1
 
     def set_workspace(self, low: np.ndarray, high: np.ndarray) -> None:
         """[m] the box the mount stops at from now on."""
@@ -304,6 +318,9 @@ class BerryWorld:
         then save Bullet's state for ``_recycle``."""
         c = self.client
         n_berries, n_leaves, punnet = pools
+        if self._sight is not None:  # copies of the pools being replaced
+            self._sight.close()
+            self._sight = None
         c.resetSimulation(c.RESET_USE_SIMPLE_BROADPHASE)
         c.setPhysicsEngineParameter(
             fixedTimeStep=self.sim.control_period,
@@ -334,7 +351,7 @@ class BerryWorld:
         self.gripper = GripperBody(
             c, self.geometry, self.servo_spec, self.mount_spec, self.materials, _GRIPPER_PARK, *_NO_WORKSPACE, False,
         )
-        for link in (2, *FINGER_LINKS, TRAPDOOR_LINK):
+        for link in _GRIPPER_COLLIDING_LINKS:
             c.setCollisionFilterGroupMask(self.gripper.uid, link, COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND)
         # the reference bodies, scaled when placed
         self._berry_pool = [(create_berry_body(c, k, REFERENCE_DIAMETER),
@@ -413,13 +430,13 @@ class BerryWorld:
         collision world and puts it back, which drops its contact points (and the solver's warm
         start with them) and reorders the solver's work: the physics that follows differs in its
         last bits.  Detections during an episode (the camera stream) use this, so looking does
-        not change what happens.  Every line is then cast, with no bounding-sphere culling:
-        Bullet 3.2.7's simple broadphase runs each ray's narrow phase against every body whatever
-        the ray's filter mask (measured: the same 13 us a ray past 30 spheres with a mask that
-        excludes them all as with one that includes them), so leaving a body out of the mask
-        saves nothing, and a line that meets no bounding volume finds nothing but the target
-        (a clear line either way); the culling's own arithmetic cost more than the rays it
-        saved (the lines of the stream's images nearly all pass the gripper's box)."""
+        not change what happens.  The lines are then cast in a copy of the gripper and the body
+        pools kept in a Bullet client of its own with a dynamic-AABB-tree broadphase
+        (``berry_env.sim.sight_world``): the physics world's simple broadphase runs every ray's
+        narrow phase against every body whatever the ray's mask (``python benchmarks/env_speed.py``,
+        "A camera's sight line"), the tree only against the bodies whose boxes the ray passes.
+        Every line is cast: a line that meets no other body finds the target or nothing (a clear
+        line either way)."""
         if leave_filters:
             return self._count_first_hits_not_target(index, cam, pts, gripper_placed)
         c = self.client
@@ -465,12 +482,20 @@ class BerryWorld:
 
     def _count_first_hits_not_target(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool) -> int:
         """How many of the sight lines from ``cam`` [m] to ``pts`` [m] first meet a body other than
-        berry ``index``: fruit, leaves and, if ``gripper_placed``, the gripper (every line cast,
-        no collision filter changed; ``count_blocked_lines(..., leave_filters=True)``)."""
+        berry ``index``: fruit, leaves and, if ``gripper_placed``, the gripper (every line cast in
+        the sight world, no collision filter changed; ``count_blocked_lines(..., leave_filters=True)``)."""
+        if self._sight is None:
+            client = _CachedBulletClient(connection_mode=pybullet.DIRECT)
+            client.unloadPlugin(client.loadPlugin("tinyRendererPlugin"))
+            self._sight = SightWorld(
+                client, self, self._berry_pool, self._leaf_pool, self._filters,
+                {link: (COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND) for link in _GRIPPER_COLLIDING_LINKS},
+                _GRIPPER_PARK, _NO_WORKSPACE,
+            )
         target = self.berries[index].uid
-        hits = self.client.rayTestBatch([cam.tolist()] * len(pts), pts.tolist(),
-                                        collisionFilterMask=COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_placed else 0))
-        return sum(1 for h in hits if h[0] not in (-1, target))
+        hits = self._sight.first_hits(cam.tolist(), pts.tolist(),
+                                      COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_placed else 0))
+        return sum(1 for h in hits if h not in (-1, target))
 
     # ----------------------------------------------------------------- reading
     def fruit_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -541,7 +566,7 @@ class BerryWorld:
             if self.sim_time == 0.0:
                 self._enable_sleeping()
             self.sim_time += dt
-            self._fruit_cache = None
+            self._poses_changed()
             self._joints = gr.joint_positions()
             for observer in self._observers:
                 observer.after_period(self)
@@ -661,7 +686,7 @@ class BerryWorld:
         b.attached = False
         for observer in self._observers:
             observer.on_release(self, i, stem_left, torn)
-        self._fruit_cache = None
+        self._poses_changed()
 
     def move_fruit(self, i: int, position, orientation=(0.0, 0.0, 0.0, 1.0),
                    linear_velocity=(0.0, 0.0, 0.0)) -> None:
@@ -674,7 +699,7 @@ class BerryWorld:
         c.resetBasePositionAndOrientation(self.berries[i].uid, [float(v) for v in position],
                                           [float(v) for v in orientation])
         c.resetBaseVelocity(self.berries[i].uid, [float(v) for v in linear_velocity], [0.0, 0.0, 0.0])
-        self._fruit_cache = None
+        self._poses_changed()
 
     # ------------------------------------------------------------------ checks
     def bodies_inside_world(self) -> bool:
@@ -704,6 +729,8 @@ class BerryWorld:
 
     def close(self) -> None:
         if not self.closed:
+            if self._sight is not None:
+                self._sight.close()
             clients = [self.client] + ([self.mirror.client] if self.mirror is not None else [])
             for client in clients:
                 try:
