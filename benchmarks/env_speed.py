@@ -26,9 +26,9 @@ cancels the drift (the lowest and highest of those ratios are printed beside it)
 Panda row gives the median of all its runs.
 
 Then where a PickDense-v0 motion step's CPU time goes (in the default mode and, when PickDense
-is measured, with both cameras), and what a camera's sight line costs with the streams' filter
-mask and with one that no body matches (Bullet's simple broadphase runs a ray's narrow phase
-against every body either way).
+is measured, with both cameras), and what a camera's sight line costs in the physics world with
+the streams' filter mask and with one that no body matches (Bullet's simple broadphase runs a
+ray's narrow phase against every body either way), and in the sight world the streams cast in.
 
 Last, for Harvest-v0 and PickDense-v0 (when measured), Bullet's ``stepSimulation`` time per
 step with berries and leaves at rest allowed to fall asleep (as the world sets them) and with all
@@ -157,26 +157,29 @@ def profile_step(env_id: str, steps: int, seed: int = 0, env_kwargs: dict | None
     """[us per env step] where a motion step's time goes (random motion, no cut): Bullet's
     ``stepSimulation``, the ray casts (IR beams, and the cameras' sight lines with a camera
     ``obs_mode``), the other PyBullet queries, and the Python rest.  CPU time of this process,
-    measured by wrapping the env's Bullet client."""
+    measured by wrapping the env's Bullet clients (the physics world's and the sight world's)."""
     env = gym.make(env_id, **(env_kwargs or {}))
     env.reset(seed=seed)
     env.action_space.seed(seed)
-    client = env.unwrapped.world.client
+    world = env.unwrapped.world
+    if world.sight_client is None and env.unwrapped.camera_stream is not None:
+        _motion_steps(env, _motion_actions(env, 2))  # a stream's first image builds the sight world
     spent = {"stepSimulation": 0.0, "rayTestBatch": 0.0, "other PyBullet calls": 0.0}
-    for name in [n for n in dir(client) if not n.startswith("_")]:
-        f = getattr(client, name)
-        if not callable(f) or name in ("disconnect",):
-            continue
-        key = name if name in spent else "other PyBullet calls"
+    for client in [c for c in (world.client, world.sight_client) if c is not None]:
+        for name in [n for n in dir(client) if not n.startswith("_")]:
+            f = getattr(client, name)
+            if not callable(f) or name in ("disconnect",):
+                continue
+            key = name if name in spent else "other PyBullet calls"
 
-        def timed(*a, _f=f, _key=key, **k):
-            t = time.process_time()
-            try:
-                return _f(*a, **k)
-            finally:
-                spent[_key] += time.process_time() - t
+            def timed(*a, _f=f, _key=key, **k):
+                t = time.process_time()
+                try:
+                    return _f(*a, **k)
+                finally:
+                    spent[_key] += time.process_time() - t
 
-        setattr(client, name, timed)
+            setattr(client, name, timed)
     actions = _motion_actions(env, steps)
     t0 = time.process_time()
     _motion_steps(env, actions)
@@ -195,9 +198,10 @@ NO_BODY_MASK = 1 << 30
 
 def ray_costs(steps: int = 40, seed: int = 0, repeats: int = 200) -> dict:
     """[us per ray] the cameras' sight lines in a PickDense-v0 scene (``obs_mode="cameras"``,
-    after ``steps`` random motion steps), cast ``repeats`` times with the streams' filter mask
-    (fruit, leaves, gripper) and with one that no body matches: what a body left out of a ray's
-    mask saves in Bullet's simple broadphase.  CPU time."""
+    after ``steps`` random motion steps), cast ``repeats`` times in the physics world with the
+    streams' filter mask (fruit, leaves, gripper) and with one that no body matches (what a body
+    left out of a ray's mask saves in Bullet's simple broadphase), and in the sight world with
+    the streams' mask (where the streams cast them).  CPU time."""
     from berry_env.sim.world import COLLIDE_DEFAULT, COLLIDE_FRUIT, COLLIDE_LEAF
 
     env = gym.make("berry_env/PickDense-v0", obs_mode="cameras")
@@ -210,11 +214,14 @@ def ray_costs(steps: int = 40, seed: int = 0, repeats: int = 200) -> dict:
     for camera, stream in (("platform camera", u.camera_stream), ("container camera", u.container_stream)):
         cam, pts = stream.sight_points(u.world)
         froms, tos = [cam.tolist()] * len(pts), pts.tolist()
-        for mask_name, mask in (("streams' mask", COLLIDE_FRUIT | COLLIDE_LEAF | COLLIDE_DEFAULT), ("no body", NO_BODY_MASK)):
+        streams_mask = COLLIDE_FRUIT | COLLIDE_LEAF | COLLIDE_DEFAULT
+        for where, c, mask_name, mask in (("physics world", client, "streams' mask", streams_mask),
+                                          ("physics world", client, "no body", NO_BODY_MASK),
+                                          ("sight world", u.world.sight_client, "streams' mask", streams_mask)):
             t0 = time.process_time()
             for _ in range(repeats):
-                client.rayTestBatch(froms, tos, collisionFilterMask=mask)
-            row[f"{camera}, {mask_name}"] = (time.process_time() - t0) / (repeats * len(pts)) * 1e6
+                c.rayTestBatch(froms, tos, collisionFilterMask=mask)
+            row[f"{camera}, {where}, {mask_name}"] = (time.process_time() - t0) / (repeats * len(pts)) * 1e6
     env.close()
     return row
 
@@ -280,7 +287,7 @@ def main() -> None:
             print(f"| {k} | {v:.0f} | {v / prof_cameras['total'] * 100:.0f} % |")
         rays = ray_costs()
         print("\nA camera's sight line in a PickDense-v0 scene, CPU time per ray, by the ray's filter mask:\n")
-        print("| sight lines, mask | us per ray |")
+        print("| sight lines, where cast, mask | us per ray |")
         print("|---|---:|")
         for k, v in rays.items():
             print(f"| {k} | {v:.1f} |")

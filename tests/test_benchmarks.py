@@ -35,7 +35,7 @@ def test_env_speed_measures_every_id_in_rounds(tmp_path):
     assert all(r["sleeping_us"] > 0 and r["awake_us"] > 0 for r in figures["sleeping"])
     assert "| part | us per step | share |" in text
     assert "obs_mode=cameras, one motion step" in text and figures["profile_cameras_us_per_step"]["rayTestBatch"] > 0
-    assert len(figures["ray_cost_us"]) == 4 and all(v > 0 for v in figures["ray_cost_us"].values())
+    assert len(figures["ray_cost_us"]) == 6 and all(v > 0 for v in figures["ray_cost_us"].values())
     assert "berry stability" in text
 
 

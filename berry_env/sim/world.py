@@ -171,8 +171,9 @@ class BerryWorld:
       ``servo_angle``, ``finger_q``, ``gripper_press_forces``, ``berry_touches``, ``in_punnet``,
       ``ir_beams``, ``count_blocked_lines``, ``fruit_speeds``, ``bodies_inside_world``,
       ``image_client``; and the attributes ``scene``, ``berries``, ``leaves``, ``sim_time``,
-      ``geometry``, ``sim``, ``servo_spec``, ``mount_spec``, ``materials`` and ``client`` (the
-      physics' ``BulletClient``, for measurements).
+      ``pose_version``, ``geometry``, ``sim``, ``servo_spec``, ``mount_spec``, ``materials``,
+      ``client`` (the physics' ``BulletClient``, for measurements) and ``sight_client`` (the
+      sight world's, likewise).
     """
 
     def __init__(
@@ -479,6 +480,12 @@ class BerryWorld:
             for uid in left_out:
                 c.setCollisionFilterGroupMask(uid, -1, *self._filters[uid])
         return sum(1 for h in hits if h[0] != -1)
+
+    @property
+    def sight_client(self):
+        """The Bullet client of the sight world the camera streams cast their lines in
+        (``berry_env.sim.sight_world``), for measurements; None before the first stream image."""
+        return None if self._sight is None else self._sight.client
 
     def _count_first_hits_not_target(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool) -> int:
         """How many of the sight lines from ``cam`` [m] to ``pts`` [m] first meet a body other than
