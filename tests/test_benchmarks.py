@@ -115,12 +115,6 @@ def test_student_failures_plays_the_students_episodes_and_lets_the_teacher_take_
     """The shipped camera student on two PickIsolated bench seeds: 2,000,053, which it misses at the
     time limit with the teacher closing and the fingers held part-open, and 2,000,054, which it
     picks; the episodes are berry eval's, to the bit (the bench's hashes)."""
-    import gymnasium as gym
-
-    from agents.evaluation import run_episode
-    from agents.registry import make_policy
-
-    policy = "agents/policies/student_dense_cameras.zip"
     text, figures = _run("student_failures.py", "--env", "berry_env/PickIsolated-v0", "--episodes", "2",
                          "--seed", "2000053", "--workers", "1", tmp_path=tmp_path)
     assert figures["teacher"] == "oracle" and figures["teacher_options"]["target_from"] == "cameras"
@@ -138,12 +132,14 @@ def test_student_failures_plays_the_students_episodes_and_lets_the_teacher_take_
     assert miss["teacher_takeover"] is True  # from the student's state at step 100 the teacher picks
     row = next(r for r in env_figures["misses"] if r["miss"] == "time limit, closed")
     assert (row["episodes"], row["takeover_tried"], row["takeover_picked"]) == (1, 1, 1)
-    env = gym.make("berry_env/PickIsolated-v0", obs_mode="cameras")
-    try:
-        plain = run_episode(env, make_policy(policy, env), 2_000_053)
-    finally:
-        env.close()
-    assert plain["episode_hash"] == miss["episode_hash"]
+    # the same episodes as the committed bench's (compared with its file, not with an episode run
+    # in this process: once another test has imported rl-zoo3, its patched TimeLimit adds an info
+    # key at the time limit, which the episode hash sees)
+    bench = json.loads((ROOT / "results" / "bench_200" / "bench.json").read_text())
+    row = next(r for r in bench["rows"] if r["env_id"] == "berry_env/PickIsolated-v0"
+               and r["policy"] == "student_dense_cameras")
+    committed = {e["seed"]: e["episode_hash"] for e in row["episodes_detail"]}
+    assert miss["episode_hash"] == committed[2_000_053] and pick["episode_hash"] == committed[2_000_054]
     assert "| time limit, closed | 1 | 1 |" in text
 
 
