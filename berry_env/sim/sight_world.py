@@ -3,22 +3,22 @@ cameras' detection streams.
 
 The physics world runs on Bullet's simple broadphase, which its determinism needs
 (``BerryWorld``), and that broadphase hands every ray to the narrow phase of every body, whatever
-the ray's filter mask (``python benchmarks/env_speed.py``, "A camera's sight line"): a stream's
-sight line costs 25-35 us in a PickDense scene, 16 lines an image, an image from each camera
-every second step.  ``SightWorld`` holds copies of the gripper, the berry pool and the leaf pool
-(the same collision shapes, built by the same functions, scaled as the physics world scales them
-for each scene, with the same collision filters) in a Bullet client of its own with Bullet's
-default broadphase, a dynamic AABB tree, which tests a ray only against the bodies whose boxes it
-passes.  It is never stepped: ``sync`` copies each placed body's pose and the gripper's joint
+the ray's filter mask (``python benchmarks/env_speed.py``, "A camera's sight line": 25-27 us a
+stream's line in a PickDense scene, with the streams' mask and with a mask no body matches alike;
+12-13 us in this copy).  A stream casts 16 lines an image, and each camera takes an image every
+second step.  ``SightWorld`` holds copies of the gripper, the berry pool and the leaf pool (the
+same collision shapes, built by the same functions, scaled as the physics world scales them for
+each scene, with the same collision filters) in a Bullet client of its own with Bullet's default
+broadphase, a dynamic AABB tree, which tests a ray only against the bodies whose boxes it passes.  It is never stepped: ``sync`` copies each placed body's pose and the gripper's joint
 positions from the physics world (once per physics update, when a count asks for them), and the
 sight lines are cast there.
 
 The gripper's links stand where the physics world's do to the bit (they follow from the same joint
 positions through the same kinematics); a berry's or a leaf's pose goes through PyBullet's
 position-and-quaternion interface, as the physics world gives it.  A line's first hit is the same
-body as in the physics world (``tests/test_sight_world.py`` compares them on every image of
-random-motion and policy episodes), and the physics world is not touched: looking does not change
-what happens.
+body as in the physics world (``tests/test_sight_world.py`` compares both cameras' lines at every
+step of random-motion episodes on the three Pick envs and of the shipped camera student's), and the
+physics world is not touched: looking does not change what happens.
 """
 
 from __future__ import annotations
