@@ -9,9 +9,10 @@ stream's line in a PickDense scene, with the streams' mask and with a mask no bo
 second step.  ``SightWorld`` holds copies of the gripper, the berry pool and the leaf pool (the
 same collision shapes, built by the same functions, scaled as the physics world scales them for
 each scene, with the same collision filters) in a Bullet client of its own with Bullet's default
-broadphase, a dynamic AABB tree, which tests a ray only against the bodies whose boxes it passes.  It is never stepped: ``sync`` copies each placed body's pose and the gripper's joint
-positions from the physics world (once per physics update, when a count asks for them), and the
-sight lines are cast there.
+broadphase, a dynamic AABB tree, which tests a ray only against the bodies whose boxes it passes.
+It is never stepped: ``sync`` copies each placed body's pose and the gripper's joint positions
+from the physics world (once per physics update, when a count asks for them), and the sight lines
+are cast there.
 
 The gripper's links stand where the physics world's do to the bit (they follow from the same joint
 positions through the same kinematics); a berry's or a leaf's pose goes through PyBullet's
