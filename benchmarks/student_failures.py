@@ -69,7 +69,7 @@ class LabelledStudent:
     def reset(self, index: int = 0) -> None:
         for p in (self.student, self.teacher):
             if hasattr(p, "reset"):
-                p.reset(index) if p is self.student else p.reset()
+                p.reset(index)
         self.steps = 0
         self.closing_openings: list[float] = []
         """The student's opening command at each step the teacher was closing (before ``takeover``)."""

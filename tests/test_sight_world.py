@@ -19,12 +19,13 @@ def _physics_world_count(world, cam, pts) -> int:
     return sum(1 for h in hits if h[0] not in (-1, world.berries[0].uid))
 
 
-def _compare_every_step(env, steps_actions) -> tuple[int, int]:
-    """Both cameras' lines at every step: (lines compared, lines blocked)."""
+def _compare_every_step(env, obs, act, steps: int = 300) -> tuple[int, int]:
+    """Both cameras' lines at every step of an episode from ``obs`` on (at most ``steps``), each
+    action ``act(obs, step)``: (lines compared, lines blocked)."""
     u = env.unwrapped
     compared = blocked = 0
-    for action in steps_actions():
-        _, _, term, trunc, _ = env.step(action)
+    for step in range(steps):
+        obs, _, term, trunc, _ = env.step(act(obs, step))
         for stream in (u.camera_stream, u.container_stream):
             cam, pts = stream.sight_points(u.world)
             expected = _physics_world_count(u.world, cam, pts)
@@ -32,7 +33,7 @@ def _compare_every_step(env, steps_actions) -> tuple[int, int]:
             compared += len(pts)
             blocked += expected
         if term or trunc:
-            return compared, blocked
+            break
     return compared, blocked
 
 
@@ -42,16 +43,16 @@ def test_sight_lines_in_the_copy_meet_what_they_meet_in_the_physics_world(env_id
     try:
         compared = blocked = 0
         for seed in range(3):
-            env.reset(seed=seed)
+            obs, _ = env.reset(seed=seed)
             env.action_space.seed(seed)
+            n = 120
 
-            def random_motion(n=120):
-                for i in range(n):
-                    a = env.action_space.sample()
-                    a[4] = 1.0 if i == n - 1 else -1.0  # the cut sequence at the end: berries fall
-                    yield a
+            def random_motion(obs, step):
+                a = env.action_space.sample()
+                a[4] = 1.0 if step == n - 1 else -1.0  # the cut sequence at the end: berries fall
+                return a
 
-            c, b = _compare_every_step(env, random_motion)
+            c, b = _compare_every_step(env, obs, random_motion, n)
             compared, blocked = compared + c, blocked + b
         assert compared >= 3 * 32 * 50 and 0 < blocked < compared  # hidden and clear lines both seen
     finally:
@@ -70,24 +71,9 @@ def test_sight_lines_along_the_camera_students_episodes():
         for seed in (2_100_000, 2_100_001):
             obs, _ = env.reset(seed=seed)
             policy.reset(0)
-            state = {"obs": obs, "start": True}
-
-            def student():
-                while True:
-                    a, _ = policy.predict(state["obs"], episode_start=np.array([state["start"]]))
-                    state["start"] = False
-                    yield a
-
-            u = env.unwrapped
-            for action in student():
-                state["obs"], _, term, trunc, _ = env.step(action)
-                for stream in (u.camera_stream, u.container_stream):
-                    cam, pts = stream.sight_points(u.world)
-                    assert u.world.count_blocked_lines(0, cam, pts, True, leave_filters=True) == \
-                        _physics_world_count(u.world, cam, pts)
-                    compared += len(pts)
-                if term or trunc:
-                    break
+            c, _ = _compare_every_step(
+                env, obs, lambda obs, step: policy.predict(obs, episode_start=np.array([step == 0]))[0])
+            compared += c
         assert compared >= 2 * 32 * 30
     finally:
         env.close()

@@ -195,7 +195,7 @@ def create_berry_body(client, k: int, diameter: float) -> int:
     c = client
     verts, _ = berry_body_mesh(diameter)
     col = c.createCollisionShape(c.GEOM_MESH, vertices=verts.tolist())
-    uid = c.createMultiBody(1.0, col, -1, _park_position(k))
+    uid = c.createMultiBody(1.0, col, -1, park_position(k))
     c.changeDynamics(uid, -1, collisionMargin=HULL_MARGIN)
     return uid
 
@@ -210,7 +210,7 @@ def create_leaf_body(client, k: int, materials: MaterialSpec, size: float) -> in
     half = np.array([size / 2.0 - HULL_MARGIN, 0.4 * size - HULL_MARGIN, materials.leaf_thickness / 2.0 - HULL_MARGIN])
     corners = [[sx * half[0], sy * half[1], sz * half[2]] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
     col = c.createCollisionShape(c.GEOM_MESH, vertices=corners)
-    uid = c.createMultiBody(materials.leaf_mass, col, -1, _park_position(k, row=1))
+    uid = c.createMultiBody(materials.leaf_mass, col, -1, park_position(k, row=1))
     c.changeDynamics(uid, -1, collisionMargin=HULL_MARGIN)
     return uid
 
@@ -232,8 +232,22 @@ def leaf_bounding_radius(size: float, materials: MaterialSpec) -> float:
     return math.hypot(size / 2.0, 0.4 * size, materials.leaf_thickness / 2.0) + 2.0 * HULL_MARGIN + _BOUND_SAFETY
 
 
-def _park_position(k: int, row: int = 0) -> list[float]:
+def park_position(k: int, row: int = 0) -> list[float]:
+    """[m] where pool slot ``k`` of ``row`` (0: berries, 1: leaves) waits, far from every scene."""
     return [PARK_ORIGIN[0] + 0.2 * k, PARK_ORIGIN[1] + 0.2 * row, PARK_ORIGIN[2]]
+
+
+def berry_scaling(spec: BerrySpec, built_diameter: float) -> list[float]:
+    """The collision-shape scaling that makes a berry body built at ``built_diameter`` [m] the
+    berry of ``spec``."""
+    shape_scale = spec.shoulder_diameter / built_diameter
+    return [shape_scale, shape_scale, shape_scale]
+
+
+def leaf_scaling(spec: LeafSpec, built_size: float) -> list[float]:
+    """The collision-shape scaling that makes a leaf body built at ``built_size`` [m] the leaf of
+    ``spec`` (its plate scaled, its thickness kept)."""
+    return [spec.size / built_size, spec.size / built_size, 1.0]
 
 
 def park(client, uid: int, k: int, row: int) -> None:
@@ -247,7 +261,7 @@ def park(client, uid: int, k: int, row: int) -> None:
     cleared after a step), and a berry pushed at the start would not move."""
     c = client
     c.unsupportedChangeScaling(uid, [1.0, 1.0, 1.0])
-    c.resetBasePositionAndOrientation(uid, _park_position(k, row), [0, 0, 0, 1])
+    c.resetBasePositionAndOrientation(uid, park_position(k, row), [0, 0, 0, 1])
     c.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0])
     c.changeDynamics(uid, -1, **_PARKED_DYNAMICS)
     c.changeDynamics(uid, -1, activationState=c.ACTIVATION_STATE_WAKE_UP)
@@ -291,8 +305,7 @@ def place_berry(client, uid: int, spec: BerrySpec, materials: MaterialSpec, buil
     stem_top = np.array([0.0, 0.0, com_depth]) + stem_dir * spec.stem_length
     q_world = _rotation_between(-stem_top, np.array([0.0, 0.0, -1.0]))
     com_world = np.asarray(spec.anchor) - _quat_rotate(q_world, stem_top)
-    shape_scale = spec.shoulder_diameter / built_diameter
-    c.unsupportedChangeScaling(uid, [shape_scale, shape_scale, shape_scale])
+    c.unsupportedChangeScaling(uid, berry_scaling(spec, built_diameter))
     c.resetBasePositionAndOrientation(uid, com_world.tolist(), q_world.tolist())
     c.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0])
     c.changeDynamics(uid, -1, mass=mass, localInertiaDiagonal=inertia.tolist(), lateralFriction=materials.friction,
@@ -312,7 +325,7 @@ def place_leaf(client, uid: int, spec: LeafSpec, materials: MaterialSpec, built_
     ``uid`` as ``spec``, held by its petiole; returns the constraint."""
     c = client
     orn = c.getQuaternionFromEuler(list(spec.euler))
-    c.unsupportedChangeScaling(uid, [spec.size / built_size, spec.size / built_size, 1.0])
+    c.unsupportedChangeScaling(uid, leaf_scaling(spec, built_size))
     c.resetBasePositionAndOrientation(uid, list(spec.centre), orn)
     c.resetBaseVelocity(uid, [0, 0, 0], [0, 0, 0])
     # a plate's inertia: m (b^2 + c^2) / 12 about each axis, thickness negligible against size

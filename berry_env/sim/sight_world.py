@@ -26,10 +26,7 @@ from __future__ import annotations
 
 from berry_env.sim.bullet import pybullet
 from berry_env.sim.gripper_body import GripperBody
-from berry_env.sim.plant import create_berry_body, create_leaf_body
-
-_PARKED = (100.0, 100.0, 0.0)
-"""[m] where an unused copy waits: far from every scene, so that no sight line passes its box."""
+from berry_env.sim.plant import berry_scaling, create_berry_body, create_leaf_body, leaf_scaling, park_position
 
 
 class SightWorld:
@@ -49,43 +46,32 @@ class SightWorld:
                                    gripper_park, *no_workspace, False)
         for link, (group, mask) in gripper_filters.items():
             c.setCollisionFilterGroupMask(self.gripper.uid, link, group, mask)
-        uid = {world.gripper.uid: self.gripper.uid}
-        self._berry_pool = []
-        for k, (body, built) in enumerate(berry_pool):
-            copy = create_berry_body(c, k, built)
-            c.setCollisionFilterGroupMask(copy, -1, *filters[body])
-            self._berry_pool.append((copy, built))
-            uid[body] = copy
-        self._leaf_pool = []
-        for k, (body, built) in enumerate(leaf_pool):
-            copy = create_leaf_body(c, k, world.materials, built)
-            c.setCollisionFilterGroupMask(copy, -1, *filters[body])
-            self._leaf_pool.append((copy, built))
-            uid[body] = copy
-        self.copy_of = uid
-        """The copy's uid of each physics-world body copied."""
-        self._original = {copy: body for body, copy in uid.items()}
+        self._original = {self.gripper.uid: world.gripper.uid}
+        """The physics-world uid of each copy."""
+        self._berry_pool, self._leaf_pool = [], []
+        for pool, copies, create in ((berry_pool, self._berry_pool, lambda k, built: create_berry_body(c, k, built)),
+                                     (leaf_pool, self._leaf_pool,
+                                      lambda k, built: create_leaf_body(c, k, world.materials, built))):
+            for k, (body, built) in enumerate(pool):
+                copy = create(k, built)
+                c.setCollisionFilterGroupMask(copy, -1, *filters[body])
+                copies.append((copy, built))
+                self._original[copy] = body
         self._scene = None
         self._version = None
 
     def _place(self) -> None:
-        """Scale the copies for the world's scene as the world scaled its bodies, and park the
-        unused ones."""
+        """Scale the copies for the world's scene as the world scaled its bodies (``berry_scaling``,
+        ``leaf_scaling``), and put the unused ones back unscaled at their parking places."""
         c, w = self.client, self.world
-        for k, (copy, built) in enumerate(self._berry_pool):
-            if k < len(w.berries):
-                s = w.berries[k].spec.shoulder_diameter / built
-                c.unsupportedChangeScaling(copy, [s, s, s])
-            else:
-                c.unsupportedChangeScaling(copy, [1.0, 1.0, 1.0])
-                c.resetBasePositionAndOrientation(copy, [_PARKED[0] + k, _PARKED[1], _PARKED[2]], [0, 0, 0, 1])
-        for k, (copy, built) in enumerate(self._leaf_pool):
-            if k < len(w.leaves):
-                size = w.scene.leaves[k].size
-                c.unsupportedChangeScaling(copy, [size / built, size / built, 1.0])
-            else:
-                c.unsupportedChangeScaling(copy, [1.0, 1.0, 1.0])
-                c.resetBasePositionAndOrientation(copy, [_PARKED[0] + k, _PARKED[1] + 1.0, _PARKED[2]], [0, 0, 0, 1])
+        for row, pool, specs, scaling in ((0, self._berry_pool, w.scene.berries, berry_scaling),
+                                          (1, self._leaf_pool, w.scene.leaves, leaf_scaling)):
+            for k, (copy, built) in enumerate(pool):
+                if k < len(specs):
+                    c.unsupportedChangeScaling(copy, scaling(specs[k], built))
+                else:
+                    c.unsupportedChangeScaling(copy, [1.0, 1.0, 1.0])
+                    c.resetBasePositionAndOrientation(copy, park_position(k, row), [0, 0, 0, 1])
         self._scene = w.scene
 
     def sync(self) -> None:

@@ -80,6 +80,8 @@ _NO_WORKSPACE = (np.full(3, -np.inf), np.full(3, np.inf))
 _GRIPPER_COLLIDING_LINKS = (BODY_LINK, *FINGER_LINKS, TRAPDOOR_LINK)
 """The gripper's links that collide (the body, the fingers, the trapdoor); the others carry no shape or
 a filtered-out marker (``GripperBody``)."""
+_GRIPPER_LINK_FILTER = (COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND)
+"""(group, mask) of those links: they meet everything but the ground."""
 _GROUND_HALF = [1.0, 1.0, 0.1]
 """[m] half extents of the ground box (see ``_build``)."""
 _GUTTER_HALF = [0.6, GUTTER_WIDTH / 2.0, GUTTER_DEPTH / 2.0]
@@ -353,7 +355,7 @@ class BerryWorld:
             c, self.geometry, self.servo_spec, self.mount_spec, self.materials, _GRIPPER_PARK, *_NO_WORKSPACE, False,
         )
         for link in _GRIPPER_COLLIDING_LINKS:
-            c.setCollisionFilterGroupMask(self.gripper.uid, link, COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND)
+            c.setCollisionFilterGroupMask(self.gripper.uid, link, *_GRIPPER_LINK_FILTER)
         # the reference bodies, scaled when placed
         self._berry_pool = [(create_berry_body(c, k, REFERENCE_DIAMETER),
                              REFERENCE_DIAMETER) for k in range(n_berries)]
@@ -496,7 +498,7 @@ class BerryWorld:
             client.unloadPlugin(client.loadPlugin("tinyRendererPlugin"))
             self._sight = SightWorld(
                 client, self, self._berry_pool, self._leaf_pool, self._filters,
-                {link: (COLLIDE_DEFAULT, COLLIDE_ALL & ~COLLIDE_GROUND) for link in _GRIPPER_COLLIDING_LINKS},
+                {link: _GRIPPER_LINK_FILTER for link in _GRIPPER_COLLIDING_LINKS},
                 _GRIPPER_PARK, _NO_WORKSPACE,
             )
         target = self.berries[index].uid
