@@ -21,7 +21,10 @@ the same vectors, for RL fine-tuning).  DAgger round ``i``:
    then on: ``agents.standardise``) and fit the student's deterministic action (the Gaussian's
    mean) to the labels, ``epochs`` passes, Adam: the motion and servo commands by mean squared
    error, the cut command as the decision it is, by a logistic loss on its margin over the cut
-   threshold (the student cuts when its command exceeds the threshold, as the env does).  The
+   threshold (the student cuts when its command exceeds the threshold, as the env does); with
+   ``close_margin`` set, the servo labels that shut the fingers (-1) are fitted as
+   ``-1 - close_margin`` (the env clips the command, so it shuts them alike), on every step or,
+   with ``close_margin_steps: closing``, only where the teacher was closing on the target.  The
    teacher cuts on one step of an episode in a hundred or so; those steps' loss is weighted by
    ``cut_weight`` (``balanced``: the ratio of steps without a cut to steps with one, so both
    count alike; without it the fitted command never reaches the threshold);
@@ -59,6 +62,8 @@ from berry_env.tasks.base import CUT_THRESHOLD
 
 CUT_INDEX = 4
 """The cut command's index in a Pick action."""
+SERVO_INDEX = 3
+"""The servo command's index in a Pick action (-1: the fingers shut, 1: fully open)."""
 MOTION = slice(0, 3)
 """The mount's velocity commands in a Pick action."""
 CUT_MARGIN_SCALE = 4.0
@@ -68,7 +73,7 @@ costs 0.25."""
 
 DISTILL_KEYS = {"env_id", "env_kwargs", "teacher", "teacher_options", "history", "net_arch", "seed", "eval_seed", "eval_episodes",
                 "rounds", "episodes_per_round", "beta0", "beta_decay", "epochs", "batch_size", "learning_rate",
-                "eval_workers", "cut_weight", "standardise", "teacher_noise", "train_env_ids", "continue_from",
+                "eval_workers", "cut_weight", "close_margin", "close_margin_steps", "standardise", "teacher_noise", "train_env_ids", "continue_from",
                 "out_dir"}
 REQUIRED = {"env_id", "teacher", "history", "rounds", "episodes_per_round"}
 
@@ -89,6 +94,8 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("learning_rate", 1e-3)
     cfg.setdefault("eval_workers", 2)
     cfg.setdefault("cut_weight", "balanced")
+    cfg.setdefault("close_margin", 0.0)
+    cfg.setdefault("close_margin_steps", "all")
     cfg.setdefault("standardise", True)
     cfg.setdefault("teacher_noise", 0.0)
     cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
@@ -105,6 +112,12 @@ def load_config(path: str | Path) -> dict:
     weight = cfg["cut_weight"]
     if not (weight == "balanced" or (isinstance(weight, (int, float)) and not isinstance(weight, bool) and weight > 0)):
         raise ValueError(f"{path}: cut_weight must be 'balanced' or a number > 0, got {weight!r}")
+    margin = cfg["close_margin"]
+    if not (isinstance(margin, (int, float)) and not isinstance(margin, bool) and margin >= 0.0):
+        raise ValueError(f"{path}: close_margin must be a number >= 0, got {margin!r}")
+    if cfg["close_margin_steps"] not in CLOSE_MARGIN_STEPS:
+        raise ValueError(f"{path}: close_margin_steps must be one of {sorted(CLOSE_MARGIN_STEPS)}, "
+                         f"got {cfg['close_margin_steps']!r}")
     noise = cfg["teacher_noise"]
     if not (isinstance(noise, (int, float)) and not isinstance(noise, bool) and 0.0 <= noise <= 1.0):
         raise ValueError(f"{path}: teacher_noise must lie in [0, 1], got {noise!r}")
@@ -117,6 +130,11 @@ def load_config(path: str | Path) -> dict:
         _check_continued_run(cfg, path)
     return cfg
 
+
+CLOSE_MARGIN_STEPS = {"all", "closing"}
+"""Where ``close_margin`` moves the servo's shut labels: on every step, or only on the steps where
+the teacher is closing on the target (its ``flags()``' closing flag), not while its closed tips
+approach the stop below the berry."""
 
 CONTINUE_KEYS = ("env_kwargs", "history", "net_arch", "standardise")
 """The settings a run started by ``continue_from`` shares with the run it goes on from."""
@@ -210,8 +228,10 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
     the executed action is the teacher's with probability ``beta``, else the student's; an executed
     teacher action's motion commands get Gaussian noise of std ``teacher_noise`` (clipped to the
     action space; DART, Laskey et al. 2017: the teacher's own episodes then visit the states around
-    its path, where its labels say how to get back); the label is the teacher's action itself."""
-    inputs, labels = [], []
+    its path, where its labels say how to get back); the label is the teacher's action itself.
+    ``stats["teacher_closing"]`` says for each step whether the teacher was closing on the target
+    then (its ``flags()``' third flag; False for a teacher without flags)."""
+    inputs, labels, closing = [], [], []
     wins = steps = 0
     envs, teachers = (env, teacher) if isinstance(env, (list, tuple)) else ([env], [teacher])
     if len(envs) != len(teachers):
@@ -228,6 +248,7 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
             label = np.clip(np.asarray(label, dtype=np.float32), -1.0, 1.0)
             inputs.append(x)
             labels.append(label)
+            closing.append(bool(teacher.flags()[2]) if hasattr(teacher, "flags") else False)
             if rng.random() < beta:
                 action = label
                 if teacher_noise > 0.0:
@@ -242,7 +263,8 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
                 break
         if bar is not None:
             bar.update(1)
-    return np.array(inputs), np.array(labels), {"episodes": len(seeds), "steps": steps, "success": wins / len(seeds)}
+    return np.array(inputs), np.array(labels), {"episodes": len(seeds), "steps": steps, "success": wins / len(seeds),
+                                                "teacher_closing": np.array(closing, dtype=bool)}
 
 
 def cut_weight_of(labels: np.ndarray, setting) -> float:
@@ -254,15 +276,34 @@ def cut_weight_of(labels: np.ndarray, setting) -> float:
     return (len(labels) - cuts) / cuts if cuts else 1.0
 
 
+def fit_targets(labels: np.ndarray, close_margin: float = 0.0, where: np.ndarray | None = None) -> np.ndarray:
+    """The values the student's motion and servo commands are fitted to: the labels, with a servo
+    label that shuts the fingers (-1, the action's bound) moved ``close_margin`` past the bound
+    (on the steps where ``where`` is true, if given: the teacher closing on the target).
+    The env clips a command to the bound, so a command past it shuts the fingers as -1 does; fitted
+    on states whose labels mix shut and open, the command then shuts the fingers when enough of
+    them shut, where without the margin it is their mean, which holds the fingers part-open."""
+    targets = np.array(labels, dtype=np.float32, copy=True)
+    if close_margin:
+        shut = targets[:, SERVO_INDEX] <= -1.0
+        if where is not None:
+            shut &= np.asarray(where, dtype=bool)
+        targets[shut, SERVO_INDEX] = -1.0 - close_margin
+    return targets
+
+
 def fit(model, inputs: np.ndarray, labels: np.ndarray, epochs: int, batch_size: int, rng: np.random.Generator,
-        cut_weight: float = 1.0) -> float:
+        cut_weight: float = 1.0, close_margin: float = 0.0, margin_where: np.ndarray | None = None) -> float:
     """Fit the student's deterministic action to ``labels``: mean squared error on the motion and
-    servo commands, a logistic loss on the cut command's margin over ``CUT_THRESHOLD`` (weighted by
-    ``cut_weight`` on steps whose label cuts); the last epoch's mean loss per step."""
+    servo commands (the servo's shut label moved ``close_margin`` past -1 where ``margin_where``:
+    :func:`fit_targets`),
+    a logistic loss on the cut command's margin over ``CUT_THRESHOLD`` (weighted by ``cut_weight``
+    on steps whose label cuts); the last epoch's mean loss per step."""
     import torch
 
     policy = model.policy
     cuts = labels[:, CUT_INDEX] > CUT_THRESHOLD
+    labels = fit_targets(labels, close_margin, margin_where)
     sign_all = torch.as_tensor(np.where(cuts, 1.0, -1.0).astype(np.float32))
     w_all = torch.as_tensor(np.where(cuts, cut_weight, 1.0).astype(np.float32))
     policy.set_training_mode(True)
@@ -330,6 +371,13 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
         model = PPO.load(start / f"round_{state['round']}" / "model.zip", device="cpu")
         data = np.load(start / "data.npz")
         inputs, labels = list(data["inputs"]), list(data["labels"])
+        if "teacher_closing" in data:
+            closing = list(data["teacher_closing"])
+        elif cfg.get("close_margin") and cfg.get("close_margin_steps") == "closing":
+            raise ValueError(f"close_margin_steps: closing needs the teacher's closing flags, which the data of "
+                             f"{str(start)!r} does not hold (a run made before they were recorded)")
+        else:
+            closing = [False] * len(labels)
         rng = np.random.default_rng()
         rng.bit_generator.state = state["rng"]
         first = state["round"] + 1
@@ -338,7 +386,7 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
             f"{len(inputs)} labelled steps")
     else:
         model = _new_student(cfg, env)
-        inputs, labels = [], []
+        inputs, labels, closing = [], [], []
         rng = np.random.default_rng(cfg["seed"])
         first, best = 0, -1.0
     student = HistoryPolicy(model, cfg["history"])
@@ -363,13 +411,15 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 x, y, stats = collect(envs, teachers, student, seeds, beta, rng, bar, cfg["teacher_noise"])
                 inputs.extend(x)
                 labels.extend(y)
+                closing.extend(stats["teacher_closing"])
                 if i == 0 and cfg["standardise"]:  # the input statistics of the teacher's own episodes, then fixed
                     from agents.standardise import set_statistics
 
                     set_statistics(model.policy.features_extractor, np.array(inputs))
                 data_y = np.array(labels)
                 loss = fit(model, np.array(inputs), data_y, cfg["epochs"], cfg["batch_size"], rng,
-                           cut_weight_of(data_y, cfg["cut_weight"]))
+                           cut_weight_of(data_y, cfg["cut_weight"]), cfg.get("close_margin", 0.0),
+                           np.array(closing, dtype=bool) if cfg.get("close_margin_steps") == "closing" else None)
                 path = save_student(model, cfg, out / f"round_{i}")
                 result = evaluate(str(path), cfg["env_id"], cfg["eval_episodes"], cfg["eval_seed"],
                                   cfg["eval_workers"], dict(cfg["env_kwargs"]))
@@ -377,7 +427,8 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 if rate > best:
                     best = rate
                     save_student(model, cfg, out / "best")
-                np.savez_compressed(out / "data.npz", inputs=np.array(inputs), labels=np.array(labels))
+                np.savez_compressed(out / "data.npz", inputs=np.array(inputs), labels=np.array(labels),
+                                    teacher_closing=np.array(closing, dtype=bool))
                 state_file.write_text(json.dumps({"round": i, "best": best, "rng": rng.bit_generator.state}))
                 wall = time.time() - t0
                 table.writerow([i, beta, len(inputs), stats["success"], loss, rate, round(wall, 1)])
@@ -412,4 +463,4 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ["HistoryPolicy", "collect", "distill", "fit", "load_config", "main", "save_student", "stacked_space"]
+__all__ = ["HistoryPolicy", "collect", "distill", "fit", "fit_targets", "load_config", "main", "save_student", "stacked_space"]

@@ -4,6 +4,7 @@ evaluates; the student's history; the teacher's labels on the student's own stat
 from __future__ import annotations
 
 import csv
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -16,6 +17,7 @@ from agents.evaluation import evaluate
 from agents.registry import make_policy, policy_env_kwargs
 
 ENV = "berry_env/PickIsolated-v0"
+CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs" / "distill").glob("*.yaml"))
 
 
 def _config(tmp_path, **over):
@@ -94,6 +96,15 @@ def test_with_beta_one_the_rollouts_are_the_teachers_and_every_step_is_labelled(
     assert stats["steps"] == sum(r["steps"] for r in reference["episodes_detail"]) == len(x) == len(y)
     assert x.shape[1] == 2 * env.observation_space.shape[0] and y.shape[1] == 5
     assert np.all(np.abs(y) <= 1.0)
+    # the teacher's closing flag: on from its first closing step to its episode's end, each label
+    # then shuts the fingers, and each of its cuts comes while it closes
+    closing = stats["teacher_closing"]
+    assert closing.shape == (len(y),) and closing.dtype == bool and closing.any()
+    assert np.all(y[closing, distill.SERVO_INDEX] == -1.0)
+    assert np.all(closing[y[:, distill.CUT_INDEX] > 0.0])
+    first = reference["episodes_detail"][0]["steps"]
+    for flags in (closing[:first], closing[first:]):
+        assert flags.any() and flags[np.argmax(flags):].all()
     env.close()
 
 
@@ -137,6 +148,41 @@ def test_the_cut_steps_weight():
     assert distill.cut_weight_of(labels[:3], "balanced") == 1.0  # no cut at all
 
 
+def test_the_close_margin_moves_only_the_servos_shut_labels():
+    labels = np.array([[1.0, -1.0, 0.5, -1.0, -1.0], [0.0, 0.0, -1.0, -0.06, 1.0], [-1.0, 1.0, 0.0, 1.0, -1.0]],
+                      dtype=np.float32)
+    assert np.array_equal(distill.fit_targets(labels), labels)
+    moved = distill.fit_targets(labels, 1.0)
+    assert moved[0, distill.SERVO_INDEX] == -2.0
+    moved[0, distill.SERVO_INDEX] = -1.0
+    assert np.array_equal(moved, labels)  # motion, open servo and cut labels as they were
+    assert labels[0, distill.SERVO_INDEX] == -1.0  # the labels themselves untouched
+    labels[2, distill.SERVO_INDEX] = -1.0
+    only = distill.fit_targets(labels, 1.0, where=np.array([False, True, True]))
+    assert only[0, distill.SERVO_INDEX] == -1.0 and only[2, distill.SERVO_INDEX] == -2.0  # where the teacher closes
+
+
+def test_on_mixed_labels_the_close_margin_shuts_the_fingers(tmp_path):
+    """One input labelled shut (-1) on 7 steps in 10 and open (-0.06) on 3: fitted as it is, the
+    servo command is their mean, -0.72 (the fingers 4 degrees open); with a margin of 1 it is
+    -1, the fingers shut."""
+    cfg = distill.load_config(_config(tmp_path, history=1, net_arch=[8], standardise=False, learning_rate=0.01))
+    env = gym.make(ENV, **cfg["env_kwargs"])
+    try:
+        inputs = np.tile(np.asarray(env.reset(seed=3)[0], dtype=np.float32), (100, 1))
+    finally:
+        env.close()
+    labels = np.full((100, 5), -1.0, dtype=np.float32)
+    labels[70:, distill.SERVO_INDEX] = -0.06
+    commands = {}
+    for margin in (0.0, 1.0):
+        model = distill._new_student(cfg, gym.make(ENV, **cfg["env_kwargs"]))
+        distill.fit(model, inputs, labels, 300, 100, np.random.default_rng(0), close_margin=margin)
+        commands[margin] = float(distill.HistoryPolicy(model, 1).predict(inputs[0])[0][distill.SERVO_INDEX])
+    assert commands[0.0] == pytest.approx(-0.718, abs=0.02)
+    assert commands[1.0] == -1.0  # past the bound, clipped to it by predict
+
+
 def test_teacher_options_reach_the_oracle(tmp_path):
     env = gym.make(ENV)
     try:
@@ -147,6 +193,10 @@ def test_teacher_options_reach_the_oracle(tmp_path):
         env.close()
     with pytest.raises(ValueError, match="cut_weight must be 'balanced' or a number > 0, got 0"):
         distill.load_config(_config(tmp_path, cut_weight=0))
+    with pytest.raises(ValueError, match="close_margin must be a number >= 0, got -0.5"):
+        distill.load_config(_config(tmp_path, close_margin=-0.5))
+    with pytest.raises(ValueError, match=r"close_margin_steps must be one of \['all', 'closing'\], got 'cut'"):
+        distill.load_config(_config(tmp_path, close_margin_steps="cut"))
 
 
 def test_the_student_standardises_its_inputs_by_the_teachers_first_round(tmp_path):
@@ -241,3 +291,25 @@ def test_a_run_continues_another_with_other_training_envs(tmp_path):
                                                     out_dir=str(tmp_path / "refused"))),
                         progress_bar=False, log=lambda *_: None)
     assert not (tmp_path / "refused").exists()  # refused before anything is written
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
+def test_each_shipped_config_reads_and_names_its_own_command(path, tmp_path):
+    """Every config in configs/distill has only known keys and valid values, and its comment gives
+    the command that runs it; a second stage's ``continue_from`` is the ``out_dir`` of another
+    config here, whose input settings it shares (checked against a stand-in run of that config)."""
+    cfg = yaml.safe_load(path.read_text())
+    assert f"berry distill --config configs/distill/{path.name}" in path.read_text()
+    if cfg.get("continue_from"):
+        first = [p for p in CONFIGS if yaml.safe_load(p.read_text()).get("out_dir") == cfg["continue_from"]]
+        assert len(first) == 1, f"no single config writes {cfg['continue_from']}"
+        run = tmp_path / "first_stage"
+        run.mkdir()
+        (run / "state.json").write_text("{}")
+        (run / "config.yaml").write_text(yaml.safe_dump(distill.load_config(first[0])))
+        cfg["continue_from"] = str(run)
+        path = tmp_path / path.name
+        path.write_text(yaml.safe_dump(cfg))
+    loaded = distill.load_config(path)
+    assert loaded["out_dir"].startswith("runs/")
+
