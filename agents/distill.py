@@ -133,7 +133,7 @@ def load_config(path: str | Path) -> dict:
 
 CLOSE_MARGIN_STEPS = {"all", "closing"}
 """Where ``close_margin`` moves the servo's shut labels: on every step, or only on the steps where
-the teacher is closing on the target (its ``flags()``' closing flag), not while its closed tips
+the teacher is closing on the target (its ``closing()``), not while its closed tips
 approach the stop below the berry."""
 
 CONTINUE_KEYS = ("env_kwargs", "history", "net_arch", "standardise")
@@ -230,7 +230,7 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
     action space; DART, Laskey et al. 2017: the teacher's own episodes then visit the states around
     its path, where its labels say how to get back); the label is the teacher's action itself.
     ``stats["teacher_closing"]`` says for each step whether the teacher was closing on the target
-    then (its ``flags()``' third flag; False for a teacher without flags)."""
+    then (its ``closing()``; False for a teacher without it)."""
     inputs, labels, closing = [], [], []
     wins = steps = 0
     envs, teachers = (env, teacher) if isinstance(env, (list, tuple)) else ([env], [teacher])
@@ -248,7 +248,7 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
             label = np.clip(np.asarray(label, dtype=np.float32), -1.0, 1.0)
             inputs.append(x)
             labels.append(label)
-            closing.append(bool(teacher.flags()[2]) if hasattr(teacher, "flags") else False)
+            closing.append(bool(teacher.closing()) if hasattr(teacher, "closing") else False)
             if rng.random() < beta:
                 action = label
                 if teacher_noise > 0.0:
@@ -296,9 +296,8 @@ def fit(model, inputs: np.ndarray, labels: np.ndarray, epochs: int, batch_size: 
         cut_weight: float = 1.0, close_margin: float = 0.0, margin_where: np.ndarray | None = None) -> float:
     """Fit the student's deterministic action to ``labels``: mean squared error on the motion and
     servo commands (the servo's shut label moved ``close_margin`` past -1 where ``margin_where``:
-    :func:`fit_targets`),
-    a logistic loss on the cut command's margin over ``CUT_THRESHOLD`` (weighted by ``cut_weight``
-    on steps whose label cuts); the last epoch's mean loss per step."""
+    :func:`fit_targets`), a logistic loss on the cut command's margin over ``CUT_THRESHOLD``
+    (weighted by ``cut_weight`` on steps whose label cuts); the last epoch's mean loss per step."""
     import torch
 
     policy = model.policy
@@ -361,6 +360,10 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
     if continuing and state["round"] + 1 >= cfg["rounds"]:
         raise ValueError(f"rounds = {cfg['rounds']} leaves nothing to run after round {state['round']} of the run "
                          f"in continue_from {str(start)!r}: rounds count on from there")
+    if (start is not None and cfg.get("close_margin") and cfg.get("close_margin_steps") == "closing"
+            and "teacher_closing" not in np.load(start / "data.npz").files):
+        raise ValueError(f"close_margin_steps: closing needs the teacher's closing flags, which the data of "
+                         f"{str(start)!r} does not hold (a run made before they were recorded)")
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
     train_ids = cfg.get("train_env_ids") or [cfg["env_id"]]
@@ -371,13 +374,7 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
         model = PPO.load(start / f"round_{state['round']}" / "model.zip", device="cpu")
         data = np.load(start / "data.npz")
         inputs, labels = list(data["inputs"]), list(data["labels"])
-        if "teacher_closing" in data:
-            closing = list(data["teacher_closing"])
-        elif cfg.get("close_margin") and cfg.get("close_margin_steps") == "closing":
-            raise ValueError(f"close_margin_steps: closing needs the teacher's closing flags, which the data of "
-                             f"{str(start)!r} does not hold (a run made before they were recorded)")
-        else:
-            closing = [False] * len(labels)
+        closing = list(data["teacher_closing"]) if "teacher_closing" in data else [False] * len(labels)
         rng = np.random.default_rng()
         rng.bit_generator.state = state["rng"]
         first = state["round"] + 1

@@ -149,6 +149,10 @@ class OraclePolicy:
         at the stop, backing off a lifted target, closing."""
         return np.array([self._opened, self._backing, self._closing], dtype=np.float32)
 
+    def closing(self) -> bool:
+        """Whether the oracle is closing on the target (its third flag; as of the last ``predict``)."""
+        return self._closing
+
     def backed_off(self) -> bool:
         """Whether the oracle has backed off a lifted target at some step of this episode (as of
         the last ``predict``)."""

@@ -42,6 +42,7 @@ import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
 from agents.algorithms import model_config
+from agents.distill import CUT_INDEX, SERVO_INDEX
 from agents.evaluation import run_episode, split_seeds
 from agents.registry import make_policy, policy_env_kwargs
 from berry_env.tasks.base import CUT_THRESHOLD
@@ -49,8 +50,6 @@ from oracle_failures import MISS_CLASSES, VALIDATION_SEED, classify
 
 DEFAULT_POLICY = "agents/policies/student_dense_cameras.zip"
 DEFAULT_ENVS = ("berry_env/PickIsolated-v0", "berry_env/PickCluster-v0", "berry_env/PickDense-v0")
-OPENING, CUT = 3, 4
-"""The opening and the cut command's indices in a Pick action."""
 
 
 class LabelledStudent:
@@ -85,9 +84,9 @@ class LabelledStudent:
             return np.asarray(taught, dtype=np.float32), state
         action, state = self.student.predict(observation, state=state, episode_start=episode_start,
                                              deterministic=deterministic)
-        if self.last_flags[2]:
-            self.closing_openings.append(float(np.asarray(action).reshape(-1)[OPENING]))
-        self.cut_labels += int(float(np.asarray(taught).reshape(-1)[CUT]) > CUT_THRESHOLD)
+        if self.teacher.closing():
+            self.closing_openings.append(float(np.asarray(action).reshape(-1)[SERVO_INDEX]))
+        self.cut_labels += int(float(np.asarray(taught).reshape(-1)[CUT_INDEX]) > CUT_THRESHOLD)
         self.steps += 1
         return action, state
 
