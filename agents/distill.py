@@ -33,6 +33,14 @@ the same vectors, for RL fine-tuning).  DAgger round ``i``:
    damage-free rate and loss to TensorBoard (``tb/``) and ``progress.csv``, and keep the best as
    ``best/model.zip``.
 
+``closing_head: true`` gives the student a second network, fitted each round to the teacher's
+closing flag by a logistic loss, that sets the opening command to -1 wherever it says the teacher
+would be closing on the target (``agents.closing_head``: closing is a decision the teacher takes
+once and keeps, which a mean squared error on mixed labels turns into a part-open hold).
+``student_init: PATH.zip`` starts from a trained student (its input settings must be this
+config's; its own standardisation is kept) with no data, and ``fit_student: false`` keeps its
+weights as they are, so that a run can fit only the head on the states that student visits.
+
 ``--resume RUN_DIR`` goes on from the last finished round (its data, student and generator state).
 ``continue_from: RUN_DIR`` in a config starts a new run from another run's last finished round in
 the same way (its data, student and generator state are read, the other run is left as it is), so
@@ -74,7 +82,7 @@ costs 0.25."""
 DISTILL_KEYS = {"env_id", "env_kwargs", "teacher", "teacher_options", "history", "net_arch", "seed", "eval_seed", "eval_episodes",
                 "rounds", "episodes_per_round", "beta0", "beta_decay", "epochs", "batch_size", "learning_rate",
                 "eval_workers", "cut_weight", "close_margin", "close_margin_steps", "standardise", "teacher_noise", "train_env_ids", "continue_from",
-                "out_dir"}
+                "student_init", "fit_student", "closing_head", "out_dir"}
 REQUIRED = {"env_id", "teacher", "history", "rounds", "episodes_per_round"}
 
 
@@ -98,6 +106,9 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("close_margin_steps", "all")
     cfg.setdefault("standardise", True)
     cfg.setdefault("teacher_noise", 0.0)
+    cfg.setdefault("student_init", None)
+    cfg.setdefault("fit_student", True)
+    cfg.setdefault("closing_head", False)
     cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
     cfg.setdefault("train_env_ids", [cfg["env_id"]])
     ids = cfg["train_env_ids"]
@@ -121,13 +132,21 @@ def load_config(path: str | Path) -> dict:
     noise = cfg["teacher_noise"]
     if not (isinstance(noise, (int, float)) and not isinstance(noise, bool) and 0.0 <= noise <= 1.0):
         raise ValueError(f"{path}: teacher_noise must lie in [0, 1], got {noise!r}")
-    if not isinstance(cfg["standardise"], bool):
-        raise ValueError(f"{path}: standardise must be true or false, got {cfg['standardise']!r}")
+    for key in ("standardise", "fit_student", "closing_head"):
+        if not isinstance(cfg[key], bool):
+            raise ValueError(f"{path}: {key} must be true or false, got {cfg[key]!r}")
     for key in ("beta0", "beta_decay"):
         if not (isinstance(cfg[key], (int, float)) and 0.0 <= cfg[key] <= 1.0):
             raise ValueError(f"{path}: {key} must lie in [0, 1], got {cfg[key]!r}")
     if cfg.get("continue_from") is not None:
         _check_continued_run(cfg, path)
+    if cfg["student_init"] is not None:
+        if cfg.get("continue_from") is not None:
+            raise ValueError(f"{path}: student_init and continue_from both name a student to start from; give one")
+        _check_student_init(cfg, path)
+    if not cfg["fit_student"] and cfg["student_init"] is None and cfg.get("continue_from") is None:
+        raise ValueError(f"{path}: fit_student: false keeps the student as it starts, so it needs a trained one "
+                         "(student_init or continue_from)")
     return cfg
 
 
@@ -154,6 +173,23 @@ def _check_continued_run(cfg: dict, path) -> None:
                              f"in continue_from {str(run)!r}")
 
 
+def _check_student_init(cfg: dict, path) -> None:
+    """ValueError, naming the file or the setting, unless ``student_init`` is a student model zip of
+    ``berry distill`` whose input settings (``CONTINUE_KEYS``) are this config's."""
+    from agents.algorithms import model_config
+
+    init = str(cfg["student_init"])
+    if not Path(init).is_file():
+        raise ValueError(f"{path}: student_init {init!r} is not a file")
+    before = model_config(init)
+    if not before.get("history"):
+        raise ValueError(f"{path}: student_init {init!r} has no distillation config beside it (no history)")
+    for key in CONTINUE_KEYS:
+        if before.get(key, {} if key == "env_kwargs" else None) != cfg[key]:
+            raise ValueError(f"{path}: {key} = {cfg[key]!r} differs from {before.get(key)!r}, the value of the "
+                             f"student in student_init {init!r}")
+
+
 def stacked_space(space: gym.spaces.Box, history: int) -> gym.spaces.Box:
     """The student's input space: ``history`` copies of the env's observation box, flat."""
     return gym.spaces.Box(np.tile(space.low, history), np.tile(space.high, history), dtype=np.float32)
@@ -162,11 +198,13 @@ def stacked_space(space: gym.spaces.Box, history: int) -> gym.spaces.Box:
 class HistoryPolicy:
     """A policy on the last ``history`` observations (oldest first, flat; the first observation of
     an episode repeated until there are enough): SB3's ``predict`` on single observations, the
-    history cleared by ``reset()`` or ``episode_start``."""
+    history cleared by ``reset()`` or ``episode_start``.  With a ``closing_head``
+    (``agents.closing_head``) the opening command is -1 wherever the head says closing."""
 
-    def __init__(self, inner, history: int) -> None:
+    def __init__(self, inner, history: int, closing_head=None) -> None:
         self.inner = inner
         self.history = int(history)
+        self.closing_head = closing_head
         self._frames: deque = deque(maxlen=self.history)
 
     def reset(self, index: int = 0) -> None:
@@ -181,11 +219,21 @@ class HistoryPolicy:
             self._frames.append(obs)
         return np.concatenate(self._frames)
 
+    def act(self, x: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """The action for one student input ``x`` (a stacked history, :meth:`stack`)."""
+        action, _ = self.inner.predict(x, deterministic=deterministic)
+        if self.closing_head is not None:
+            from agents.closing_head import SHUT_COMMAND, says_closing
+
+            if says_closing(self.closing_head, x):
+                action = np.array(action, copy=True)
+                action[SERVO_INDEX] = SHUT_COMMAND
+        return action
+
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
             self.reset()
-        action, _ = self.inner.predict(self.stack(observation), deterministic=deterministic)
-        return action, state
+        return self.act(self.stack(observation), deterministic=deterministic), state
 
 
 def _new_student(cfg: dict, env) -> "PPO":  # noqa: F821
@@ -255,7 +303,7 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
                     action = label.copy()
                     action[MOTION] = np.clip(action[MOTION] + rng.normal(0.0, teacher_noise, 3), -1.0, 1.0)
             else:
-                action, _ = student.inner.predict(x, deterministic=True)
+                action = student.act(x)
             obs, _, terminated, truncated, info = env.step(action)
             steps += 1
             if terminated or truncated:
@@ -329,12 +377,18 @@ def fit(model, inputs: np.ndarray, labels: np.ndarray, epochs: int, batch_size: 
     return loss_value
 
 
-def save_student(model, cfg: dict, folder: Path) -> Path:
+def save_student(model, cfg: dict, folder: Path, head=None) -> Path:
     """``folder/model.zip`` with ``config.yaml`` beside it (what ``berry eval --policy`` reads: the
-    algorithm, the env kwargs and the history)."""
+    algorithm, the env kwargs and the history) and the closing head, if any, as
+    ``folder/closing_head.zip`` (the saved config's ``closing_head_file`` then names that file)."""
+    from agents.closing_head import HEAD_FILE
+
     folder.mkdir(parents=True, exist_ok=True)
     model.save(folder / "model.zip")
     meta = {**cfg, "algo": "ppo", "residual": False, "student_of": cfg["teacher"]}
+    if head is not None:
+        head.save(folder / HEAD_FILE)
+        meta["closing_head_file"] = HEAD_FILE
     (folder / "config.yaml").write_text(yaml.safe_dump(meta, sort_keys=True))
     return folder / "model.zip"
 
@@ -382,11 +436,22 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
         log(f"{'continuing' if continuing else 'resuming'} {start} after round {state['round']}: "
             f"{len(inputs)} labelled steps")
     else:
-        model = _new_student(cfg, env)
+        model = PPO.load(cfg["student_init"], device="cpu") if cfg.get("student_init") else _new_student(cfg, env)
         inputs, labels, closing = [], [], []
         rng = np.random.default_rng(cfg["seed"])
         first, best = 0, -1.0
-    student = HistoryPolicy(model, cfg["history"])
+    head = None
+    if cfg.get("closing_head"):
+        from agents.closing_head import HEAD_FILE, new_closing_head
+
+        saved = start / f"round_{state['round']}" / HEAD_FILE if start is not None else None
+        head = (PPO.load(saved, device="cpu") if saved is not None and saved.is_file()
+                else new_closing_head(model, cfg["net_arch"], cfg["seed"], cfg["learning_rate"]))
+    for group in model.policy.optimizer.param_groups:  # a loaded student's optimizer keeps its own step size
+        group["lr"] = cfg["learning_rate"]
+    student = HistoryPolicy(model, cfg["history"])  # the head acts once it has been fitted
+    if head is not None and first > 0:
+        student.closing_head = head
     writer = SummaryWriter(str(out / "tb"))
     new_log = not (out / "progress.csv").exists()
     bar = None
@@ -398,8 +463,8 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
         with open(out / "progress.csv", "a", newline="", encoding="utf-8") as fh:
             table = csv.writer(fh)
             if new_log:
-                table.writerow(["round", "beta", "labelled_steps", "rollout_success", "loss", "eval_damage_free",
-                                "wall_s"])
+                table.writerow(["round", "beta", "labelled_steps", "rollout_success", "loss", "closing_head_loss",
+                                "eval_damage_free", "wall_s"])
             for i in range(first, cfg["rounds"]):
                 t0 = time.time()
                 beta = cfg["beta0"] * cfg["beta_decay"] ** i
@@ -409,40 +474,53 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 inputs.extend(x)
                 labels.extend(y)
                 closing.extend(stats["teacher_closing"])
-                if i == 0 and cfg["standardise"]:  # the input statistics of the teacher's own episodes, then fixed
+                if i == 0 and cfg["standardise"] and not cfg.get("student_init"):
+                    # the input statistics of the teacher's own episodes, then fixed (a student_init keeps its own)
                     from agents.standardise import set_statistics
 
                     set_statistics(model.policy.features_extractor, np.array(inputs))
+                    if head is not None:
+                        head.policy.features_extractor.load_state_dict(model.policy.features_extractor.state_dict())
                 data_y = np.array(labels)
-                loss = fit(model, np.array(inputs), data_y, cfg["epochs"], cfg["batch_size"], rng,
-                           cut_weight_of(data_y, cfg["cut_weight"]), cfg.get("close_margin", 0.0),
-                           np.array(closing, dtype=bool) if cfg.get("close_margin_steps") == "closing" else None)
-                path = save_student(model, cfg, out / f"round_{i}")
+                loss = float("nan")
+                if cfg.get("fit_student", True):
+                    loss = fit(model, np.array(inputs), data_y, cfg["epochs"], cfg["batch_size"], rng,
+                               cut_weight_of(data_y, cfg["cut_weight"]), cfg.get("close_margin", 0.0),
+                               np.array(closing, dtype=bool) if cfg.get("close_margin_steps") == "closing" else None)
+                head_loss = float("nan")
+                if head is not None:
+                    from agents.closing_head import fit_closing_head
+
+                    head_loss = fit_closing_head(head, np.array(inputs), np.array(closing, dtype=bool), cfg["epochs"],
+                                                 cfg["batch_size"], rng)
+                    student.closing_head = head
+                path = save_student(model, cfg, out / f"round_{i}", head)
                 result = evaluate(str(path), cfg["env_id"], cfg["eval_episodes"], cfg["eval_seed"],
                                   cfg["eval_workers"], dict(cfg["env_kwargs"]))
                 rate = result["damage_free_success_rate"]
                 if rate > best:
                     best = rate
-                    save_student(model, cfg, out / "best")
+                    save_student(model, cfg, out / "best", head)
                 np.savez_compressed(out / "data.npz", inputs=np.array(inputs), labels=np.array(labels),
                                     teacher_closing=np.array(closing, dtype=bool))
                 state_file.write_text(json.dumps({"round": i, "best": best, "rng": rng.bit_generator.state}))
                 wall = time.time() - t0
-                table.writerow([i, beta, len(inputs), stats["success"], loss, rate, round(wall, 1)])
+                table.writerow([i, beta, len(inputs), stats["success"], loss, head_loss, rate, round(wall, 1)])
                 fh.flush()
                 for key, value in (("beta", beta), ("labelled_steps", len(inputs)), ("rollout_success", stats["success"]),
-                                   ("loss", loss), ("eval_damage_free", rate)):
+                                   ("loss", loss), ("closing_head_loss", head_loss), ("eval_damage_free", rate)):
                     writer.add_scalar(f"distill/{key}", value, i)
                 writer.flush()
                 log(f"round {i}: beta {beta:.3f}, {len(inputs)} labelled steps, rollouts {stats['success']:.0%}, "
-                    f"loss {loss:.4f}, held-out damage-free {rate:.1%} ({wall:.0f} s)")
+                    f"loss {loss:.4f}{f', closing head loss {head_loss:.4f}' if head is not None else ''}, "
+                    f"held-out damage-free {rate:.1%} ({wall:.0f} s)")
     finally:
         if bar is not None:
             bar.close()
         writer.close()
         for e in envs:
             e.close()
-    save_student(model, cfg, out)
+    save_student(model, cfg, out, head)
     return out
 
 

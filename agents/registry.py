@@ -162,7 +162,10 @@ def sb3_policy(env, path: str, backend: str | None = None):
     if meta.get("history"):  # a student of berry distill: it acts on its last observations
         from agents.distill import HistoryPolicy
 
-        return HistoryPolicy(inference_policy(model, backend), int(meta["history"]))
+        from agents.closing_head import load_closing_head
+
+        return HistoryPolicy(inference_policy(model, backend), int(meta["history"]),
+                             load_closing_head(path if path.endswith(".zip") else path + ".zip", meta, backend))
     if meta.get("residual"):
         from agents.residual import ResidualAgent
 

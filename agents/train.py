@@ -403,6 +403,11 @@ def _from_student(cfg: dict, algo, env, out: Path):
     student ``cfg["init_from"]``, its log standard deviation set to ``init_log_std`` if given."""
     import torch
 
+    from agents.algorithms import model_config
+
+    if model_config(str(cfg["init_from"])).get("closing_head_file"):
+        raise ValueError(f"init_from {cfg['init_from']}: the student has a closing head (agents.closing_head), "
+                         "which PPO's single network cannot hold; start from a student without one")
     student = algo.load(cfg["init_from"], device=cfg["device"])
     if student.observation_space != env.observation_space or student.action_space != env.action_space:
         raise ValueError(f"init_from {cfg['init_from']}: the student's spaces {student.observation_space}, "
