@@ -42,11 +42,11 @@ def new_closing_head(student_model, net_arch: list[int], seed: int, learning_rat
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    from agents.distill import _SpacesOnly
+    from agents.distill import SpacesOnly
 
     space = student_model.observation_space
     action_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
-    venv = make_vec_env(lambda: _SpacesOnly(space, action_space), n_envs=1)
+    venv = make_vec_env(lambda: SpacesOnly(space, action_space), n_envs=1)
     extractor = type(student_model.policy.features_extractor)
     policy_kwargs = {"net_arch": list(net_arch), "features_extractor_class": extractor}
     head = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, learning_rate=learning_rate,

@@ -243,7 +243,7 @@ def _new_student(cfg: dict, env) -> "PPO":  # noqa: F821
     # an SB3 model needs an env of the student's spaces only to be built: a stand-in with them
     space = stacked_space(env.observation_space, cfg["history"])
     action_space = env.action_space
-    venv = make_vec_env(lambda: _SpacesOnly(space, action_space), n_envs=1)
+    venv = make_vec_env(lambda: SpacesOnly(space, action_space), n_envs=1)
     policy_kwargs = {"net_arch": list(cfg["net_arch"])}
     if cfg.get("standardise", True):
         from agents.standardise import StandardisingExtractor
@@ -254,7 +254,7 @@ def _new_student(cfg: dict, env) -> "PPO":  # noqa: F821
     return model
 
 
-class _SpacesOnly(gym.Env):
+class SpacesOnly(gym.Env):
     """An env with given spaces that is never stepped (SB3 builds a model from an env's spaces)."""
 
     def __init__(self, observation_space, action_space) -> None:
@@ -538,4 +538,4 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ["HistoryPolicy", "collect", "distill", "fit", "fit_targets", "load_config", "main", "save_student", "stacked_space"]
+__all__ = ["HistoryPolicy", "SpacesOnly", "collect", "distill", "fit", "fit_targets", "load_config", "main", "save_student", "stacked_space"]
