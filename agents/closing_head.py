@@ -62,27 +62,19 @@ def fit_closing_head(head, inputs: np.ndarray, closing: np.ndarray, epochs: int,
     not, unweighted, ``epochs`` passes of Adam; the last epoch's mean loss per step."""
     import torch
 
+    from agents.distill import minimise
+
     if len(inputs) != len(closing):
         raise ValueError(f"fit_closing_head: {len(inputs)} inputs but {len(closing)} closing flags")
     policy = head.policy
     sign_all = torch.as_tensor(np.where(np.asarray(closing, dtype=bool), 1.0, -1.0).astype(np.float32))
     x_all = torch.as_tensor(np.asarray(inputs), dtype=torch.float32)
-    policy.set_training_mode(True)
-    loss_value = float("nan")
-    for _ in range(epochs):
-        order = rng.permutation(len(inputs))
-        total = 0.0
-        for start in range(0, len(order), batch_size):
-            idx = torch.as_tensor(order[start:start + batch_size])
-            logit = policy.get_distribution(x_all[idx]).distribution.mean[:, 0]
-            loss = torch.nn.functional.softplus(-logit * sign_all[idx]).mean()
-            policy.optimizer.zero_grad()
-            loss.backward()
-            policy.optimizer.step()
-            total += float(loss.detach()) * len(idx)
-        loss_value = total / len(inputs)
-    policy.set_training_mode(False)
-    return loss_value
+
+    def batch_loss(idx):
+        logit = policy.get_distribution(x_all[idx]).distribution.mean[:, 0]
+        return torch.nn.functional.softplus(-logit * sign_all[idx]).mean()
+
+    return minimise(policy, len(inputs), batch_loss, epochs, batch_size, rng)
 
 
 def says_closing(head, x: np.ndarray) -> bool:

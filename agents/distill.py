@@ -64,6 +64,7 @@ import numpy as np
 import yaml
 
 import berry_env  # noqa: F401  (registers the ids)
+from agents.closing_head import HEAD_FILE, SHUT_COMMAND, fit_closing_head, new_closing_head, says_closing
 from agents.train import check_config_keys, with_overrides
 from berry_env.config import load_yaml
 from berry_env.tasks.base import CUT_THRESHOLD
@@ -166,11 +167,16 @@ def _check_continued_run(cfg: dict, path) -> None:
     if not (run / "state.json").is_file() or not (run / "config.yaml").is_file():
         raise ValueError(f"{path}: continue_from {str(run)!r} is not a distillation run with a finished round "
                          "(no state.json and config.yaml there)")
-    before = yaml.safe_load((run / "config.yaml").read_text())
+    _check_same_inputs(cfg, yaml.safe_load((run / "config.yaml").read_text()), f"run in continue_from {str(run)!r}",
+                       path)
+
+
+def _check_same_inputs(cfg: dict, before: dict, what: str, path) -> None:
+    """ValueError, naming the setting, unless ``before`` (the saved config of ``what``) has this
+    config's input settings (``CONTINUE_KEYS``)."""
     for key in CONTINUE_KEYS:
         if before.get(key) != cfg[key]:
-            raise ValueError(f"{path}: {key} = {cfg[key]!r} differs from {before.get(key)!r}, the value of the run "
-                             f"in continue_from {str(run)!r}")
+            raise ValueError(f"{path}: {key} = {cfg[key]!r} differs from {before.get(key)!r}, the value of the {what}")
 
 
 def _check_student_init(cfg: dict, path) -> None:
@@ -184,10 +190,7 @@ def _check_student_init(cfg: dict, path) -> None:
     before = model_config(init)
     if not before.get("history"):
         raise ValueError(f"{path}: student_init {init!r} has no distillation config beside it (no history)")
-    for key in CONTINUE_KEYS:
-        if before.get(key, {} if key == "env_kwargs" else None) != cfg[key]:
-            raise ValueError(f"{path}: {key} = {cfg[key]!r} differs from {before.get(key)!r}, the value of the "
-                             f"student in student_init {init!r}")
+    _check_same_inputs(cfg, before, f"student in student_init {init!r}", path)
 
 
 def stacked_space(space: gym.spaces.Box, history: int) -> gym.spaces.Box:
@@ -222,12 +225,9 @@ class HistoryPolicy:
     def act(self, x: np.ndarray, deterministic: bool = True) -> np.ndarray:
         """The action for one student input ``x`` (a stacked history, :meth:`stack`)."""
         action, _ = self.inner.predict(x, deterministic=deterministic)
-        if self.closing_head is not None:
-            from agents.closing_head import SHUT_COMMAND, says_closing
-
-            if says_closing(self.closing_head, x):
-                action = np.array(action, copy=True)
-                action[SERVO_INDEX] = SHUT_COMMAND
+        if self.closing_head is not None and says_closing(self.closing_head, x):
+            action = np.array(action, copy=True)
+            action[SERVO_INDEX] = SHUT_COMMAND
         return action
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
@@ -353,26 +353,38 @@ def fit(model, inputs: np.ndarray, labels: np.ndarray, epochs: int, batch_size: 
     labels = fit_targets(labels, close_margin, margin_where)
     sign_all = torch.as_tensor(np.where(cuts, 1.0, -1.0).astype(np.float32))
     w_all = torch.as_tensor(np.where(cuts, cut_weight, 1.0).astype(np.float32))
-    policy.set_training_mode(True)
     x_all = torch.as_tensor(inputs, dtype=torch.float32)
     y_all = torch.as_tensor(labels, dtype=torch.float32)
+
+    def batch_loss(idx):
+        mean = policy.get_distribution(x_all[idx]).distribution.mean
+        motion = ((mean[:, :CUT_INDEX] - y_all[idx, :CUT_INDEX]) ** 2).sum(dim=1)
+        margin = CUT_MARGIN_SCALE * (mean[:, CUT_INDEX] - CUT_THRESHOLD) * sign_all[idx]
+        decision = w_all[idx] * torch.nn.functional.softplus(-margin)
+        return (motion + decision).mean()
+
+    return minimise(policy, len(inputs), batch_loss, epochs, batch_size, rng)
+
+
+def minimise(policy, n: int, batch_loss, epochs: int, batch_size: int, rng: np.random.Generator) -> float:
+    """Adam on ``policy``'s optimizer: ``epochs`` passes over ``n`` steps in a fresh order from ``rng``
+    each, in batches of ``batch_size``, ``batch_loss(idx)`` the mean loss of the steps ``idx`` (a
+    tensor of indices); the last epoch's mean loss per step."""
+    import torch
+
+    policy.set_training_mode(True)
     loss_value = float("nan")
     for _ in range(epochs):
-        order = rng.permutation(len(inputs))
-        total, count = 0.0, 0
-        for start in range(0, len(order), batch_size):
+        order = rng.permutation(n)
+        total = 0.0
+        for start in range(0, n, batch_size):
             idx = torch.as_tensor(order[start:start + batch_size])
-            mean = policy.get_distribution(x_all[idx]).distribution.mean
-            motion = ((mean[:, :CUT_INDEX] - y_all[idx, :CUT_INDEX]) ** 2).sum(dim=1)
-            margin = CUT_MARGIN_SCALE * (mean[:, CUT_INDEX] - CUT_THRESHOLD) * sign_all[idx]
-            decision = w_all[idx] * torch.nn.functional.softplus(-margin)
-            loss = (motion + decision).mean()
+            loss = batch_loss(idx)
             policy.optimizer.zero_grad()
             loss.backward()
             policy.optimizer.step()
             total += float(loss.detach()) * len(idx)
-            count += len(idx)
-        loss_value = total / count
+        loss_value = total / n
     policy.set_training_mode(False)
     return loss_value
 
@@ -381,8 +393,6 @@ def save_student(model, cfg: dict, folder: Path, head=None) -> Path:
     """``folder/model.zip`` with ``config.yaml`` beside it (what ``berry eval --policy`` reads: the
     algorithm, the env kwargs and the history) and the closing head, if any, as
     ``folder/closing_head.zip`` (the saved config's ``closing_head_file`` then names that file)."""
-    from agents.closing_head import HEAD_FILE
-
     folder.mkdir(parents=True, exist_ok=True)
     model.save(folder / "model.zip")
     meta = {**cfg, "algo": "ppo", "residual": False, "student_of": cfg["teacher"]}
@@ -440,18 +450,14 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
         inputs, labels, closing = [], [], []
         rng = np.random.default_rng(cfg["seed"])
         first, best = 0, -1.0
-    head = None
-    if cfg.get("closing_head"):
-        from agents.closing_head import HEAD_FILE, new_closing_head
-
-        saved = start / f"round_{state['round']}" / HEAD_FILE if start is not None else None
-        head = (PPO.load(saved, device="cpu") if saved is not None and saved.is_file()
-                else new_closing_head(model, cfg["net_arch"], cfg["seed"], cfg["learning_rate"]))
-    for group in model.policy.optimizer.param_groups:  # a loaded student's optimizer keeps its own step size
-        group["lr"] = cfg["learning_rate"]
-    student = HistoryPolicy(model, cfg["history"])  # the head acts once it has been fitted
-    if head is not None and first > 0:
-        student.closing_head = head
+    saved_head = start / f"round_{state['round']}" / HEAD_FILE if start is not None else None
+    head = (PPO.load(saved_head, device="cpu") if cfg.get("closing_head") and saved_head is not None
+            and saved_head.is_file() else None)  # else made once the first round's statistics are set
+    for loaded in (model, head):  # a loaded model's optimizer keeps its own step size
+        if loaded is not None:
+            for group in loaded.policy.optimizer.param_groups:
+                group["lr"] = cfg["learning_rate"]
+    student = HistoryPolicy(model, cfg["history"], head)
     writer = SummaryWriter(str(out / "tb"))
     new_log = not (out / "progress.csv").exists()
     bar = None
@@ -474,25 +480,22 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 inputs.extend(x)
                 labels.extend(y)
                 closing.extend(stats["teacher_closing"])
+                data_x, data_y, data_closing = np.array(inputs), np.array(labels), np.array(closing, dtype=bool)
                 if i == 0 and cfg["standardise"] and not cfg.get("student_init"):
                     # the input statistics of the teacher's own episodes, then fixed (a student_init keeps its own)
                     from agents.standardise import set_statistics
 
-                    set_statistics(model.policy.features_extractor, np.array(inputs))
-                    if head is not None:
-                        head.policy.features_extractor.load_state_dict(model.policy.features_extractor.state_dict())
-                data_y = np.array(labels)
+                    set_statistics(model.policy.features_extractor, data_x)
                 loss = float("nan")
                 if cfg.get("fit_student", True):
-                    loss = fit(model, np.array(inputs), data_y, cfg["epochs"], cfg["batch_size"], rng,
+                    loss = fit(model, data_x, data_y, cfg["epochs"], cfg["batch_size"], rng,
                                cut_weight_of(data_y, cfg["cut_weight"]), cfg.get("close_margin", 0.0),
-                               np.array(closing, dtype=bool) if cfg.get("close_margin_steps") == "closing" else None)
+                               data_closing if cfg.get("close_margin_steps") == "closing" else None)
                 head_loss = float("nan")
-                if head is not None:
-                    from agents.closing_head import fit_closing_head
-
-                    head_loss = fit_closing_head(head, np.array(inputs), np.array(closing, dtype=bool), cfg["epochs"],
-                                                 cfg["batch_size"], rng)
+                if cfg.get("closing_head"):
+                    if head is None:  # the student's input statistics copied, as they now are
+                        head = new_closing_head(model, cfg["net_arch"], cfg["seed"], cfg["learning_rate"])
+                    head_loss = fit_closing_head(head, data_x, data_closing, cfg["epochs"], cfg["batch_size"], rng)
                     student.closing_head = head
                 path = save_student(model, cfg, out / f"round_{i}", head)
                 result = evaluate(str(path), cfg["env_id"], cfg["eval_episodes"], cfg["eval_seed"],
@@ -501,8 +504,7 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 if rate > best:
                     best = rate
                     save_student(model, cfg, out / "best", head)
-                np.savez_compressed(out / "data.npz", inputs=np.array(inputs), labels=np.array(labels),
-                                    teacher_closing=np.array(closing, dtype=bool))
+                np.savez_compressed(out / "data.npz", inputs=data_x, labels=data_y, teacher_closing=data_closing)
                 state_file.write_text(json.dumps({"round": i, "best": best, "rng": rng.bit_generator.state}))
                 wall = time.time() - t0
                 table.writerow([i, beta, len(inputs), stats["success"], loss, head_loss, rate, round(wall, 1)])
@@ -538,4 +540,5 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ["HistoryPolicy", "SpacesOnly", "collect", "distill", "fit", "fit_targets", "load_config", "main", "save_student", "stacked_space"]
+__all__ = ["HistoryPolicy", "SpacesOnly", "collect", "distill", "fit", "fit_targets", "load_config", "main", "minimise",
+           "save_student", "stacked_space"]

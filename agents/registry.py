@@ -160,12 +160,11 @@ def sb3_policy(env, path: str, backend: str | None = None):
     model = load_sb3_model(path)
     meta = model_config(path)
     if meta.get("history"):  # a student of berry distill: it acts on its last observations
+        from agents.closing_head import load_closing_head
         from agents.distill import HistoryPolicy
 
-        from agents.closing_head import load_closing_head
-
         return HistoryPolicy(inference_policy(model, backend), int(meta["history"]),
-                             load_closing_head(path if path.endswith(".zip") else path + ".zip", meta, backend))
+                             load_closing_head(path, meta, backend))
     if meta.get("residual"):
         from agents.residual import ResidualAgent
 
