@@ -40,6 +40,9 @@ once and keeps, which a mean squared error on mixed labels turns into a part-ope
 ``student_init: PATH.zip`` starts from a trained student (its input settings must be this
 config's; its own standardisation is kept) with no data, and ``fit_student: false`` keeps its
 weights as they are, so that a run can fit only the head on the states that student visits.
+``handover: paper`` (default ``none``) is saved with each round's model: loaded, evaluated held
+out and benchmarked, the student then hands over to the paper's alignment and cut once its IR
+sensors see the berry swallowed (``agents.handover``); its DAgger episodes are the network's own.
 
 ``--resume RUN_DIR`` goes on from the last finished round (its data, student and generator state).
 ``continue_from: RUN_DIR`` in a config starts a new run from another run's last finished round in
@@ -65,6 +68,7 @@ import yaml
 
 import berry_env  # noqa: F401  (registers the ids)
 from agents.closing_head import HEAD_FILE, SHUT_COMMAND, fit_closing_head, new_closing_head, says_closing
+from agents.handover import HANDOVERS
 from agents.train import check_config_keys, with_overrides
 from berry_env.config import load_yaml
 from berry_env.tasks.base import CUT_THRESHOLD
@@ -83,7 +87,7 @@ costs 0.25."""
 DISTILL_KEYS = {"env_id", "env_kwargs", "teacher", "teacher_options", "history", "net_arch", "seed", "eval_seed", "eval_episodes",
                 "rounds", "episodes_per_round", "beta0", "beta_decay", "epochs", "batch_size", "learning_rate",
                 "eval_workers", "cut_weight", "close_margin", "close_margin_steps", "standardise", "teacher_noise", "train_env_ids", "continue_from",
-                "student_init", "fit_student", "closing_head", "out_dir"}
+                "student_init", "fit_student", "closing_head", "handover", "out_dir"}
 REQUIRED = {"env_id", "teacher", "history", "rounds", "episodes_per_round"}
 
 
@@ -110,6 +114,7 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("student_init", None)
     cfg.setdefault("fit_student", True)
     cfg.setdefault("closing_head", False)
+    cfg.setdefault("handover", "none")
     cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
     cfg.setdefault("train_env_ids", [cfg["env_id"]])
     ids = cfg["train_env_ids"]
@@ -130,6 +135,8 @@ def load_config(path: str | Path) -> dict:
     if cfg["close_margin_steps"] not in CLOSE_MARGIN_STEPS:
         raise ValueError(f"{path}: close_margin_steps must be one of {sorted(CLOSE_MARGIN_STEPS)}, "
                          f"got {cfg['close_margin_steps']!r}")
+    if cfg["handover"] not in HANDOVERS:
+        raise ValueError(f"{path}: handover must be one of {list(HANDOVERS)}, got {cfg['handover']!r}")
     noise = cfg["teacher_noise"]
     if not (isinstance(noise, (int, float)) and not isinstance(noise, bool) and 0.0 <= noise <= 1.0):
         raise ValueError(f"{path}: teacher_noise must lie in [0, 1], got {noise!r}")

@@ -22,7 +22,9 @@ stable-baselines3 model: loaded as the algorithm that trained it and run through
 ``agents.portable_policy.inference_policy`` (a residual model through
 ``agents.residual.ResidualAgent``).  Option ``backend``: ``portable`` (the same bits on every
 CPU), ``torch`` (the model's own ``predict``) or None (``$BERRY_POLICY_BACKEND``, else
-``portable``).
+``portable``).  Option ``handover`` (a ``berry distill`` student only): ``"paper"`` (the paper's
+alignment and cut once the berry is swallowed, ``agents.handover``) or ``"none"``; by default the
+student's saved config says.
 
 A folder holding an RLlib checkpoint (``berry train``'s ``OUT_DIR/checkpoint`` of a ``backend:
 rllib`` config) is that PPO policy (``agents.rllib_train.RLlibPolicy``: the mean action, through
@@ -148,12 +150,14 @@ def oracle_policy(env, stem_length: float | None = None, margin: float | None = 
     return OraclePolicy(env, **options)
 
 
-def sb3_policy(env, path: str, backend: str | None = None):
+def sb3_policy(env, path: str, backend: str | None = None, handover: str | None = None):
     """The stable-baselines3 model at ``path`` (``PATH.zip`` or ``PATH``) as a policy for ``env``:
     a residual model (its training config says ``residual: true``) as a ``ResidualAgent`` on its
     ``residual_base`` (the paper's controller unless it says ``oracle``), with its ``residual_gate``
-    and ``residual_opening``, any other through
-    ``inference_policy`` with ``backend``."""
+    and ``residual_opening``; a student of ``berry distill`` (its config has ``history``) as a
+    ``HistoryPolicy``, handed over to the paper's alignment and cut once the berry is swallowed
+    (``agents.handover.PaperHandover``) where ``handover`` (None: the saved config's, else
+    ``"none"``) is ``"paper"``; any other through ``inference_policy`` with ``backend``."""
     from agents.algorithms import load_sb3_model, model_config
     from agents.portable_policy import inference_policy
 
@@ -162,9 +166,22 @@ def sb3_policy(env, path: str, backend: str | None = None):
     if meta.get("history"):  # a student of berry distill: it acts on its last observations
         from agents.closing_head import load_closing_head
         from agents.distill import HistoryPolicy
+        from agents.handover import HANDOVERS, PaperHandover
 
-        return HistoryPolicy(inference_policy(model, backend), int(meta["history"]),
-                             load_closing_head(path, meta, backend))
+        chosen = meta.get("handover", "none") if handover is None else handover
+        if chosen not in HANDOVERS:
+            source = "option" if handover is not None else f"saved config of {path!r}"
+            raise ValueError(f"handover ({source}) must be one of {list(HANDOVERS)}, got {chosen!r}")
+        student = HistoryPolicy(inference_policy(model, backend), int(meta["history"]),
+                                load_closing_head(path, meta, backend))
+        if chosen == "none":
+            return student
+        if env.action_space.shape != (5,):
+            raise ValueError(f"handover 'paper' needs a Pick env (5 actions), got action shape {env.action_space.shape}")
+        return PaperHandover(student, baseline_policy(env))
+    if handover is not None:
+        raise ValueError(f"handover is an option of a berry distill student; {path!r} is not one "
+                         "(its saved config has no history)")
     if meta.get("residual"):
         from agents.residual import ResidualAgent
 

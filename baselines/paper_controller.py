@@ -93,6 +93,12 @@ class ControllerConfig:
         return cls(**values)
 
 
+def detected_d_max(decoded: dict) -> float:
+    """[m] D_max as the controller uses it: the observation's detected shoulder diameter
+    (``decode_observation``'s ``detected_diameter``) clipped to 10-60 mm."""
+    return float(np.clip(decoded["detected_diameter"], mm(10), mm(60)))
+
+
 class PID:
     """One PID loop on a scalar error [m] giving a velocity [m/s], sampled every ``dt`` [s]."""
 
@@ -186,6 +192,24 @@ class PaperController:
         return (PID(c.kp_per_s, c.ki_per_s2, c.kd, self.dt, self.action_scale),
                 PID(c.kp_per_s, c.ki_per_s2, c.kd, self.dt, self.action_scale))
 
+    def swallowed(self, observation) -> bool:
+        """Whether the IR sensors see the target swallowed in one observation: a valid section
+        estimate whose diameter is at least ``swallow_fraction`` of the detected D_max (the test
+        that ends the search and starts the alignment, Sec. IV and Fig. 13)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        est, _, _ = self.sense(obs)
+        return self._is_swallowed(est, detected_d_max(decode_observation(obs, self.ir_spec, self.geometry)))
+
+    def start_alignment(self, index: int = 0) -> None:
+        """Start env ``index``'s episode afresh at the alignment (PID loops reset), so that its
+        next ``predict`` runs the paper's alignment, stem move and cut from wherever another
+        policy brought the gripper."""
+        self.reset(index)
+        self._enter(self._states[index], Phase.ALIGN)
+
+    def _is_swallowed(self, est, d_max: float) -> bool:
+        return bool(est.valid and est.diameter >= self.config.swallow_fraction * d_max)
+
     def sense(self, obs: np.ndarray):
         """(section estimate, beam distances [m], finger angle [rad]) from one observation."""
         g = self.geometry
@@ -201,7 +225,7 @@ class PaperController:
         disp = o["displacement"]
         # where to centre while approaching and searching: the first look, or the stream's fused estimate
         aim = self._fused_aim(st, obs, disp) if self.camera_stream else disp
-        d_max = float(np.clip(o["detected_diameter"], mm(10), mm(60)))
+        d_max = detected_d_max(o)
         opening = min(d_max / 2.0 + mm(c.opening_margin_mm), g.max_opening_radius)
         servo_target = float(servo_angle_for_opening(opening, g))
         servo_cmd = servo_target / g.max_servo_angle * 2.0 - 1.0
@@ -217,7 +241,7 @@ class PaperController:
             v[:2] = np.clip(-aim[:2] * 4.0, -self.action_scale, self.action_scale)
             v[2] = c.search_speed_m_s
             est, dist, theta = self.sense(obs)
-            if est.valid and est.diameter >= c.swallow_fraction * d_max:
+            if self._is_swallowed(est, d_max):
                 st.last_section = (est, float(dist[0]), theta)
                 self._enter(st, Phase.ALIGN)
                 v[:] = 0.0

@@ -63,8 +63,9 @@ def cases() -> list[dict]:
     seeds, ``MAX_STEPS`` steps of pushing through the plant) and with its scripted controller;
     each Pick id with the oracle; PickDense with each shipped policy (``agents/policies/*.zip``,
     through the evaluator's default, CPU-independent inference, on the observation its config
-    names; a gated residual policy also on ``GATED_SEED``) and with the depth, privileged and two-camera
-    observations."""
+    names; a gated residual policy also on ``GATED_SEED``, a student handed over to the paper's
+    alignment also on PickIsolated, where it hands over within the first 50 steps) and with the
+    depth, privileged and two-camera observations."""
     import berry_env
 
     out = []
@@ -81,9 +82,12 @@ def cases() -> list[dict]:
     for k, zip_path in enumerate(sorted((ROOT / "agents" / "policies").glob("*.zip"))):
         name = f"agents/policies/{zip_path.name}"  # on the observation its config names
         kwargs = policy_env_kwargs(name)
-        gated = model_config(str(zip_path)).get("residual_gate", "always") != "always"
+        saved = model_config(str(zip_path))
+        gated = saved.get("residual_gate", "always") != "always"
         for seed in (6 + k, GATED_SEED) if gated else (6 + k,):  # a gated policy also where its gate opens
             out.append({"env_id": dense, "policy": name, "seed": seed, "env_kwargs": kwargs})
+        if saved.get("handover", "none") != "none":  # a student handed over: also where it hands over early
+            out.append({"env_id": "berry_env/PickIsolated-v0", "policy": name, "seed": 6 + k, "env_kwargs": kwargs})
     out.append({"env_id": dense, "policy": "random-no-cut", "seed": 4, "env_kwargs": {"obs_mode": "depth"}})
     out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "privileged"}})
     out.append({"env_id": dense, "policy": "oracle", "seed": 5, "env_kwargs": {"obs_mode": "cameras"}})

@@ -1,13 +1,16 @@
 """Where a distilled student misses, and whether its teacher would have picked from where the
 student stood: which link of the teacher-student chain holds the student back.
 
-    python benchmarks/student_failures.py [--policy PATH] [--env ID ...] [--episodes 200]
-                                          [--seed 3000000] [--takeover 100] [--workers 2] [--json out.json]
+    python benchmarks/student_failures.py [--policy PATH] [--handover none|paper] [--env ID ...]
+                                          [--episodes 200] [--seed 3000000] [--takeover 100] [--workers 2]
+                                          [--json out.json]
 
 The student (by default the shipped camera student, ``agents/policies/student_dense_cameras.zip``)
 plays each episode as ``berry eval`` plays it (the same episode, to the bit: its records carry the
-episode hash).  Its teacher (the ``teacher`` and ``teacher_options`` of the model's saved config:
-for the shipped student the oracle aimed by the two cameras) is asked at every step of the
+episode hash), handed over to the paper's alignment and cut as its saved config says, or as
+``--handover`` says (``none``: the network alone; ``agents.handover``).  Its teacher (the
+``teacher`` and ``teacher_options`` of the model's saved config: for the shipped student the
+oracle aimed by the two cameras) is asked at every step of the
 student's episode, as DAgger asks it, so its per-episode flags (opened, backing off, closing)
 follow the student's trajectory, and every miss is put in one of ``oracle_failures.MISS_CLASSES``
 from the episode's record and the teacher's flags at its end.  For each miss the report also
@@ -44,6 +47,7 @@ import berry_env  # noqa: F401  (registers the ids)
 from agents.algorithms import model_config
 from agents.distill import CUT_INDEX, SERVO_INDEX
 from agents.evaluation import run_episode, split_seeds
+from agents.handover import HANDOVERS
 from agents.registry import make_policy, policy_env_kwargs
 from berry_env.tasks.base import CUT_THRESHOLD
 from oracle_failures import MISS_CLASSES, VALIDATION_SEED, classify
@@ -95,11 +99,11 @@ def _run(job: tuple) -> list[dict]:
     """The student's episodes ``seeds`` on ``env_id``, each record with its miss class, the
     student's mean opening command while the teacher closed and the servo angle at the end, and
     for a miss the outcome of the teacher's taking over at step ``takeover``."""
-    policy_path, env_id, seeds, takeover = job
+    policy_path, handover, env_id, seeds, takeover = job
     env = gym.make(env_id, **policy_env_kwargs(policy_path))
     try:
         cfg = model_config(policy_path)
-        student = make_policy(policy_path, env)
+        student = make_policy(policy_path, env, handover=handover)
         teacher = make_policy(cfg["teacher"], env, **(cfg.get("teacher_options") or {}))
         labelled = LabelledStudent(student, teacher)
         out = []
@@ -148,6 +152,8 @@ def _fmt(x, spec: str) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--policy", default=DEFAULT_POLICY)
+    parser.add_argument("--handover", choices=HANDOVERS, default=None,
+                        help="hand the student over to the paper's alignment and cut, or not (default: its saved config)")
     parser.add_argument("--env", nargs="+", default=list(DEFAULT_ENVS))
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=VALIDATION_SEED)
@@ -171,8 +177,9 @@ def main(argv=None) -> int:
     t0 = time.time()
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
     with ctx.Pool(args.workers) as pool:
-        parts = pool.map(_run, [(args.policy, e, c, args.takeover) for e in args.env for c in chunks])
-    print(f"`python benchmarks/student_failures.py --policy {args.policy} --env {' '.join(args.env)} "
+        parts = pool.map(_run, [(args.policy, args.handover, e, c, args.takeover) for e in args.env for c in chunks])
+    handover = "" if args.handover is None else f" --handover {args.handover}"
+    print(f"`python benchmarks/student_failures.py --policy {args.policy}{handover} --env {' '.join(args.env)} "
           f"--episodes {args.episodes} --seed {args.seed} --takeover {args.takeover}`: {time.time() - t0:.0f} s; "
           f"teacher {cfg['teacher']} {json.dumps(cfg.get('teacher_options') or {})}\n")
     envs = []
@@ -196,7 +203,7 @@ def main(argv=None) -> int:
                                                     "episode_hash")} for r in records]})
     if args.json:
         Path(args.json).write_text(json.dumps({
-            "policy": args.policy, "seed": args.seed, "episodes": args.episodes, "takeover": args.takeover,
+            "policy": args.policy, "handover": args.handover, "seed": args.seed, "episodes": args.episodes, "takeover": args.takeover,
             "teacher": cfg["teacher"], "teacher_options": cfg.get("teacher_options") or {}, "envs": envs,
         }, indent=2))
     return 0

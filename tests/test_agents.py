@@ -562,16 +562,21 @@ def test_make_policy_rejects_unknown():
 
 
 @pytest.mark.parametrize("name, picks", [("ppo_dense_residual", 4), ("tqc_dense_residual", 4),
-                                         ("ppo_dense_privileged", 8), ("student_dense_cameras", 7)])
+                                         ("ppo_dense_privileged", 8), ("student_dense_cameras", 8)])
 def test_shipped_dense_policy_on_fixed_seeds(name, picks):
     """A shipped PickDense policy, on 10 fixed held-out seeds (2,100,000+), on the observation its
     config names, picks exactly ``picks`` without damage, as measured on the code as committed (on
     the same seeds the paper's controller picks 4, the controller on the camera stream 6, the
-    oracle 7).  Episodes are the same bits on every CPU (``tests/test_cpu_independence.py``), so
-    any other count means the policy, its inference or the env changed."""
+    oracle 7; the student's network alone, without the hand-over its config names, 7).  Episodes
+    are the same bits on every CPU (``tests/test_cpu_independence.py``), so any other count means
+    the policy, its inference or the env changed."""
     policy = ROOT / "agents" / "policies" / f"{name}.zip"
     result = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1)
     assert sum(e["damage_free_success"] for e in result["episodes_detail"]) == picks
+    if name == "student_dense_cameras":
+        alone = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1,
+                         policy_options={"handover": "none"})
+        assert sum(e["damage_free_success"] for e in alone["episodes_detail"]) == 7
 
 
 def test_shipped_backoff_residual_on_fixed_seeds_is_the_oracle_but_where_it_backs_off():

@@ -112,11 +112,12 @@ def test_oracle_failures_classifies_the_oracles_misses_and_pairs_its_variants(tm
 
 
 def test_student_failures_plays_the_students_episodes_and_lets_the_teacher_take_over(tmp_path):
-    """The shipped camera student on two PickIsolated bench seeds: 2,000,053, which it misses at the
-    time limit with the teacher closing and the fingers held part-open, and 2,000,054, which it
-    picks; the episodes are berry eval's, to the bit (the bench's hashes)."""
-    text, figures = _run("student_failures.py", "--env", "berry_env/PickIsolated-v0", "--episodes", "2",
-                         "--seed", "2000053", "--workers", "1", tmp_path=tmp_path)
+    """The shipped camera student's network alone (``--handover none``) on two PickIsolated bench
+    seeds: 2,000,053, which it misses at the time limit with the teacher closing and the fingers
+    held part-open, and 2,000,054, which it picks.  Handed over as its config says (the default),
+    it picks both, in berry eval's episodes to the bit (the committed bench's hashes)."""
+    text, figures = _run("student_failures.py", "--handover", "none", "--env", "berry_env/PickIsolated-v0",
+                         "--episodes", "2", "--seed", "2000053", "--workers", "1", tmp_path=tmp_path)
     assert figures["teacher"] == "oracle" and figures["teacher_options"]["target_from"] == "cameras"
     (env_figures,) = figures["envs"]
     miss, pick = env_figures["records"]
@@ -139,8 +140,13 @@ def test_student_failures_plays_the_students_episodes_and_lets_the_teacher_take_
     row = next(r for r in bench["rows"] if r["env_id"] == "berry_env/PickIsolated-v0"
                and r["policy"] == "student_dense_cameras")
     committed = {e["seed"]: e["episode_hash"] for e in row["episodes_detail"]}
-    assert miss["episode_hash"] == committed[2_000_053] and pick["episode_hash"] == committed[2_000_054]
     assert "| time limit, closed | 1 | 1 |" in text
+    _, handed = _run("student_failures.py", "--env", "berry_env/PickIsolated-v0", "--episodes", "2",
+                     "--seed", "2000053", "--workers", "1", tmp_path=tmp_path)
+    records = handed["envs"][0]["records"]
+    assert handed["handover"] is None and [r["damage_free_success"] for r in records] == [True, True]
+    assert [r["episode_hash"] for r in records] == [committed[2_000_053], committed[2_000_054]]
+    assert miss["episode_hash"] != committed[2_000_053]
 
 
 def test_oracle_failures_classify_puts_a_record_in_one_class():

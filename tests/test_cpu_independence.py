@@ -21,9 +21,11 @@ from berry_env.portable_math import CPU_DEPENDENT_NUMPY
 
 ROOT = Path(__file__).resolve().parents[1]
 EPISODE_CODE = [ROOT / "berry_env", ROOT / "baselines", ROOT / "agents" / "residual.py",
-                ROOT / "agents" / "portable_policy.py", ROOT / "agents" / "closing_head.py"]
+                ROOT / "agents" / "portable_policy.py", ROOT / "agents" / "closing_head.py",
+                ROOT / "agents" / "handover.py"]
 """What an episode of the env, the controllers and the oracle runs, and what a shipped policy's
-action is computed with (the residual combination and the portable network evaluation)."""
+action is computed with (the residual combination, the portable network evaluation, the closing
+head and the hand-over to the paper's alignment)."""
 
 CPU_DEPENDENT = {*CPU_DEPENDENT_NUMPY, "linalg"}
 """NumPy names episode code must not use (``berry_env.portable_math.CPU_DEPENDENT_NUMPY``)."""
