@@ -22,6 +22,8 @@ gives:
   holds its fingers part-open there never reaches the closed servo at which the teacher cuts;
 * the number of steps at which the teacher's label was a cut while the student acted (the
   student cuts on its own command, which may not reach the threshold where the teacher's does);
+* for a student handed over to the paper's alignment, the step at which it handed over
+  (``handover_step`` in the ``--json`` records; None if it never did);
 * whether the teacher, taking over the same episode at step ``--takeover`` (the student acting
   until then, the teacher asked all along), picks the berry without damage.  A miss the teacher
   picks from the student's state is the student's (its fit of the teacher's labels, or the data);
@@ -79,6 +81,9 @@ class LabelledStudent:
         self.cut_labels = 0
         """Steps at which the teacher's label was a cut while the student acted."""
         self.last_flags = np.zeros(3, dtype=np.float32)
+        self.handover_step: int | None = None
+        """The step (from 1) whose action was the paper's controller's first, for a student handed
+        over to it (``agents.handover.PaperHandover``); None before or without a hand-over."""
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         taught, _ = self.teacher.predict(observation, episode_start=episode_start)
@@ -88,6 +93,8 @@ class LabelledStudent:
             return np.asarray(taught, dtype=np.float32), state
         action, state = self.student.predict(observation, state=state, episode_start=episode_start,
                                              deterministic=deterministic)
+        if self.handover_step is None and getattr(self.student, "handed_over", False):
+            self.handover_step = self.steps + 1
         if self.teacher.closing():
             self.closing_openings.append(float(np.asarray(action).reshape(-1)[SERVO_INDEX]))
         self.cut_labels += int(float(np.asarray(taught).reshape(-1)[CUT_INDEX]) > CUT_THRESHOLD)
@@ -115,6 +122,7 @@ def _run(job: tuple) -> list[dict]:
                                            if labelled.closing_openings else None)
             rec["teacher_cut_labels"] = labelled.cut_labels
             rec["servo_deg_at_end"] = math.degrees(env.unwrapped.world.servo_angle)
+            rec["handover_step"] = labelled.handover_step
             rec["teacher_takeover"] = None
             if rec["miss"] is not None and rec["steps"] > takeover:
                 taken = run_episode(env, LabelledStudent(student, teacher, takeover), s)
@@ -200,7 +208,7 @@ def main(argv=None) -> int:
         envs.append({"env_id": env_id, "episodes": len(records), "damage_free": picks, "misses": rows,
                      "records": [{k: r[k] for k in ("seed", "damage_free_success", "miss", "steps", "teacher_closing_steps",
                                                     "closing_opening_mean", "teacher_cut_labels", "servo_deg_at_end", "teacher_takeover",
-                                                    "episode_hash")} for r in records]})
+                                                    "handover_step", "episode_hash")} for r in records]})
     if args.json:
         Path(args.json).write_text(json.dumps({
             "policy": args.policy, "handover": args.handover, "seed": args.seed, "episodes": args.episodes, "takeover": args.takeover,

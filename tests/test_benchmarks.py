@@ -145,6 +145,8 @@ def test_student_failures_plays_the_students_episodes_and_lets_the_teacher_take_
                      "--seed", "2000053", "--workers", "1", tmp_path=tmp_path)
     records = handed["envs"][0]["records"]
     assert handed["handover"] is None and [r["damage_free_success"] for r in records] == [True, True]
+    assert all(isinstance(r["handover_step"], int) and 1 <= r["handover_step"] < r["steps"] for r in records)
+    assert miss["handover_step"] is None and pick["handover_step"] is None  # the network alone never hands over
     assert [r["episode_hash"] for r in records] == [committed[2_000_053], committed[2_000_054]]
     assert miss["episode_hash"] != committed[2_000_053]
 
