@@ -68,7 +68,7 @@ import yaml
 
 import berry_env  # noqa: F401  (registers the ids)
 from agents.closing_head import HEAD_FILE, SHUT_COMMAND, fit_closing_head, new_closing_head, says_closing
-from agents.handover import HANDOVERS
+from agents.handover import check_handover
 from agents.train import check_config_keys, with_overrides
 from berry_env.config import load_yaml
 from berry_env.tasks.base import CUT_THRESHOLD
@@ -135,8 +135,7 @@ def load_config(path: str | Path) -> dict:
     if cfg["close_margin_steps"] not in CLOSE_MARGIN_STEPS:
         raise ValueError(f"{path}: close_margin_steps must be one of {sorted(CLOSE_MARGIN_STEPS)}, "
                          f"got {cfg['close_margin_steps']!r}")
-    if cfg["handover"] not in HANDOVERS:
-        raise ValueError(f"{path}: handover must be one of {list(HANDOVERS)}, got {cfg['handover']!r}")
+    check_handover(cfg["handover"], str(path))
     noise = cfg["teacher_noise"]
     if not (isinstance(noise, (int, float)) and not isinstance(noise, bool) and 0.0 <= noise <= 1.0):
         raise ValueError(f"{path}: teacher_noise must lie in [0, 1], got {noise!r}")

@@ -32,6 +32,13 @@ ripe berry of the Pick scenes (``ripe_diameter_mm`` 22-45), so no target can sit
 and an IR estimate is of something else; set before any run of the hand-over."""
 
 
+def check_handover(value, where: str) -> str:
+    """``value`` if it is one of ``HANDOVERS``, else ValueError naming it and ``where`` it came from."""
+    if value not in HANDOVERS:
+        raise ValueError(f"{where}: handover must be one of {list(HANDOVERS)}, got {value!r}")
+    return value
+
+
 class PaperHandover:
     """``inner`` (SB3's ``predict`` on single observations, with ``reset()``) until the berry is
     swallowed, then ``controller`` (a ``PaperController``) from its alignment on; one env at a
@@ -70,4 +77,4 @@ class PaperHandover:
         return servo >= MIN_OPEN_SERVO and c.swallowed(obs)
 
 
-__all__ = ["HANDOVERS", "MIN_OPEN_SERVO", "PaperHandover"]
+__all__ = ["HANDOVERS", "MIN_OPEN_SERVO", "PaperHandover", "check_handover"]

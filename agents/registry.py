@@ -166,12 +166,10 @@ def sb3_policy(env, path: str, backend: str | None = None, handover: str | None 
     if meta.get("history"):  # a student of berry distill: it acts on its last observations
         from agents.closing_head import load_closing_head
         from agents.distill import HistoryPolicy
-        from agents.handover import HANDOVERS, PaperHandover
+        from agents.handover import PaperHandover, check_handover
 
-        chosen = meta.get("handover", "none") if handover is None else handover
-        if chosen not in HANDOVERS:
-            source = "option" if handover is not None else f"saved config of {path!r}"
-            raise ValueError(f"handover ({source}) must be one of {list(HANDOVERS)}, got {chosen!r}")
+        chosen = (check_handover(meta.get("handover", "none"), f"the saved config of {path!r}") if handover is None
+                  else check_handover(handover, "the policy option"))
         student = HistoryPolicy(inference_policy(model, backend), int(meta["history"]),
                                 load_closing_head(path, meta, backend))
         if chosen == "none":
