@@ -1,1 +1,3 @@
-"""stable-baselines3 policies for the alignment and swallowing phase in dense clusters."""
+"""Policies for the berry_env envs, in three layers that import downwards only:
+``agents.inference`` (what acts), ``agents.evaluation`` (what measures) and ``agents.training``
+(what makes policies); ``agents/policies/`` holds the shipped models and their configs."""

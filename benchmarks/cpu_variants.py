@@ -14,7 +14,7 @@ hashes committed in ``tests/data/episode_hashes.json``.  The variants:
   can run (Prescott, Sandybridge, Haswell, SkylakeX where AVX-512 is there).
 * ``torch-kernels``: torch's and MKL's kernels switched to their generic ones
   (``ATEN_CPU_CAPABILITY=default``, ``MKL_CBWR=COMPATIBLE``, one thread): they change the last bits
-  of torch's own ``predict``, not the evaluator's portable inference (``agents/portable_policy.py``).
+  of torch's own ``predict``, not the evaluator's portable inference (``agents/inference/portable.py``).
 * ``perturbed-math``: NumPy's SIMD-dispatched transcendental functions (``np.sin``, ``np.exp``,
   ``np.arctan2``, ``np.tanh``, ...) and its BLAS-backed or SIMD-summed products (``np.dot``,
   ``np.matmul``, ``np.einsum``, ``np.linalg.norm``, ...) are replaced by versions whose results are
@@ -55,7 +55,7 @@ random episode or a Harvest row is cut there): enough for contacts, cuts and tea
 
 GATED_SEED = 10
 """A PickDense seed in whose episode the oracle backs off (five times, and then picks), so that a
-residual policy gated on the oracle's first back-off (``agents.residual``) acts in it."""
+residual policy gated on the oracle's first back-off (``agents.inference.residual``) acts in it."""
 
 
 def cases() -> list[dict]:
@@ -75,13 +75,13 @@ def cases() -> list[dict]:
         out.append({"env_id": env_id, "policy": "baseline", "seed": 2, "env_kwargs": {}})
         if env_id in berry_env.PICK_ENV_IDS:
             out.append({"env_id": env_id, "policy": "oracle", "seed": 3, "env_kwargs": {}})
-    from agents.algorithms import model_config
-    from agents.registry import policy_env_kwargs
+    from agents.inference.algorithms import model_config
+    from agents.inference.registry import resolve_policy
 
     dense = "berry_env/PickDense-v0"
     for k, zip_path in enumerate(sorted((ROOT / "agents" / "policies").glob("*.zip"))):
         name = f"agents/policies/{zip_path.name}"  # on the observation its config names
-        kwargs = policy_env_kwargs(name)
+        kwargs = resolve_policy(name).env_kwargs
         saved = model_config(str(zip_path))
         gated = saved.get("residual_gate", "always") != "always"
         for seed in (6 + k, GATED_SEED) if gated else (6 + k,):  # a gated policy also where its gate opens
@@ -151,7 +151,7 @@ def run_cases(selected: list[dict]) -> dict[str, dict]:
     import gymnasium as gym
 
     import berry_env  # noqa: F401
-    from agents.registry import make_policy
+    from agents.inference.registry import make_policy
     from berry_env.fingerprint import run_fingerprinted
 
     out = {}

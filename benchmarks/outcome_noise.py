@@ -11,7 +11,7 @@ sends the gripper past a neighbour on the other side, and the episode ends other
 base (``--base``: the paper's controller, the default, or the privileged oracle) is run
 
 * as it is;
-* through the residual path (``agents.residual.ResidualAgent`` on that base, scale ``--scale``,
+* through the residual path (``agents.inference.residual.ResidualAgent`` on that base, scale ``--scale``,
   default ``RESIDUAL_SCALE``) with a zero correction: the path itself must change nothing;
 * with a correction of seeded Gaussian noise, std ``--sigma`` of the correction range on each
   axis, one run per noise seed (the noise of episode k comes from (noise seed, its env seed), so
@@ -35,11 +35,12 @@ import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
-from agents.algorithms import model_config
-from agents.bench import BENCH_SEED, shipped_policies
+from agents.inference.algorithms import model_config
+from agents.evaluation.bench import BENCH_SEED
+from agents.inference.registry import shipped_policies
 from agents.evaluation import format_paired, paired_comparison, run_episode
-from agents.registry import make_policy, policy_env_kwargs
-from agents.residual import RESIDUAL_DIMS, ResidualAgent
+from agents.inference.registry import build_policy, make_policy, resolve_policy
+from agents.inference.residual import RESIDUAL_DIMS, ResidualAgent
 
 RESIDUAL_SCALE = 0.3
 """[-] correction scale of the perturbed runs: the shipped policies' ``residual_scale``."""
@@ -61,7 +62,7 @@ class _Noise:
 
 
 class PerturbedBase:
-    """A residual base (``base``: ``agents.residual.RESIDUAL_BASES``) through the residual path at
+    """A residual base (``base``: ``agents.inference.residual.RESIDUAL_BASES``) through the residual path at
     ``scale`` with noise of std ``sigma`` as the correction (``sigma`` 0: no correction), its noise
     seeded per episode from (``noise_seed``, env seed)."""
 
@@ -104,9 +105,10 @@ def correction_size(path: Path, env_id: str, seeds: list[int]) -> dict:
     over every step of the episodes ``seeds`` at which it is asked (on the observation its config
     names; a gated model only once its gate is open): as a share of the correction range, and in
     mm/s, None if it was never asked; {} for a model that is not a residual one."""
-    env = gym.make(env_id, **policy_env_kwargs(str(path)))
+    spec = resolve_policy(str(path))
+    env = gym.make(env_id, **spec.env_kwargs)
     try:
-        agent = make_policy(str(path), env)
+        agent = build_policy(spec, env)
         if not isinstance(agent, ResidualAgent):
             return {}
         seen = []

@@ -1,5 +1,5 @@
 """Whether the shipped SB3 policies' deterministic actions depend on the CPU, with torch's ``predict``
-and with the portable path (``agents.portable_policy``).
+and with the portable path (``agents.inference.portable``).
 
     python benchmarks/policy_portability.py actions  [--n-obs 3000] [--json out.json]
     python benchmarks/policy_portability.py episodes [--episodes 20] [--seed 3000000] [--json out.json]
@@ -57,14 +57,14 @@ _VARIANT_KEYS = ("ATEN_CPU_CAPABILITY", "MKL_CBWR", "OPENBLAS_CORETYPE", "NPY_DI
 
 
 def collect_observations(n_obs: int, seed: int = 3_000_000) -> np.ndarray:
-    """At least ``n_obs`` augmented observations (``agents.residual.augment``: what a residual policy
+    """At least ``n_obs`` augmented observations (``agents.inference.residual.augment``: what a residual policy
     sees) from the paper controller's PickDense-v0 episodes, seeds ``seed``, ``seed + 1``, ...; float32,
     shape (n, 23), cut to ``n_obs``."""
     import gymnasium as gym
 
     import berry_env  # noqa: F401
     from agents.evaluation import run_episode
-    from agents.residual import RESIDUAL_DIMS, ResidualAgent
+    from agents.inference.residual import RESIDUAL_DIMS, ResidualAgent
 
     seen: list[np.ndarray] = []
 
@@ -99,8 +99,8 @@ def _child_actions(args) -> int:
     import torch
 
     torch.set_num_threads(args.threads)
-    from agents.algorithms import load_sb3_model
-    from agents.portable_policy import inference_policy
+    from agents.inference.algorithms import load_sb3_model
+    from agents.inference.portable import inference_policy
 
     policy = inference_policy(load_sb3_model(args.policy), args.backend)
     obs = np.load(args.obs)
@@ -211,7 +211,7 @@ def measure_episodes(episodes: int, seed: int) -> dict:
 def measure_bench(episodes: int, seed: int) -> dict:
     """The ``bench`` report: ``evaluate`` of each policy with each backend on the same seeds, in this process."""
     from agents.evaluation import evaluate, paired_comparison
-    from agents.portable_policy import BACKEND_ENV
+    from agents.inference.portable import BACKEND_ENV
 
     report: dict = {"episodes": episodes, "seed": seed, "policies": {}}
     before = os.environ.get(BACKEND_ENV)
@@ -240,8 +240,8 @@ def measure_bench(episodes: int, seed: int) -> dict:
 
 def measure_speed(calls: int) -> dict:
     """Microseconds per ``predict`` call (batch 1, median of 5 runs of ``calls`` calls) with each backend."""
-    from agents.algorithms import load_sb3_model
-    from agents.portable_policy import PortablePolicy
+    from agents.inference.algorithms import load_sb3_model
+    from agents.inference.portable import PortablePolicy
 
     obs = collect_observations(calls)
     report = {}

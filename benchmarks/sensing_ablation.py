@@ -31,7 +31,7 @@ import numpy as np
 
 import berry_env  # noqa: F401
 from agents.evaluation import format_paired, paired_comparison, run_episode, split_seeds
-from agents.stats import wilson_interval
+from agents.evaluation.stats import wilson_interval
 from baselines.oracle import RECENT_DETECTION, camera_target_error
 from berry_env import portable_math as pm
 from berry_env.config import load_yaml

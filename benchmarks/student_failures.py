@@ -8,7 +8,7 @@ student stood: which link of the teacher-student chain holds the student back.
 The student (by default the shipped camera student, ``agents/policies/student_dense_cameras.zip``)
 plays each episode as ``berry eval`` plays it (the same episode, to the bit: its records carry the
 episode hash), handed over to the paper's alignment and cut as its saved config says, or as
-``--handover`` says (``none``: the network alone; ``agents.handover``).  Its teacher (the
+``--handover`` says (``none``: the network alone; ``agents.inference.handover``).  Its teacher (the
 ``teacher`` and ``teacher_options`` of the model's saved config: for the shipped student the
 oracle aimed by the two cameras) is asked at every step of the
 student's episode, as DAgger asks it, so its per-episode flags (opened, backing off, closing)
@@ -46,12 +46,11 @@ import gymnasium as gym
 import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
-from agents.algorithms import model_config
-from agents.distill import CUT_INDEX, SERVO_INDEX
+from agents.inference.algorithms import model_config
 from agents.evaluation import run_episode, split_seeds
-from agents.handover import HANDOVERS
-from agents.registry import make_policy, policy_env_kwargs
-from berry_env.tasks.base import CUT_THRESHOLD
+from agents.inference.handover import HANDOVERS
+from agents.inference.registry import build_policy, make_policy, resolve_policy
+from berry_env.tasks.base import CUT_COMMAND, CUT_THRESHOLD, SERVO_COMMAND
 from oracle_failures import MISS_CLASSES, VALIDATION_SEED, classify
 
 DEFAULT_POLICY = "agents/policies/student_dense_cameras.zip"
@@ -83,7 +82,7 @@ class LabelledStudent:
         self.last_flags = np.zeros(3, dtype=np.float32)
         self.handover_step: int | None = None
         """The step (from 1) whose action was the paper's controller's first, for a student handed
-        over to it (``agents.handover.PaperHandover``); None before or without a hand-over."""
+        over to it (``agents.inference.handover.PaperHandover``); None before or without a hand-over."""
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         taught, _ = self.teacher.predict(observation, episode_start=episode_start)
@@ -96,8 +95,8 @@ class LabelledStudent:
         if self.handover_step is None and getattr(self.student, "handed_over", False):
             self.handover_step = self.steps + 1
         if self.teacher.closing():
-            self.closing_openings.append(float(np.asarray(action).reshape(-1)[SERVO_INDEX]))
-        self.cut_labels += int(float(np.asarray(taught).reshape(-1)[CUT_INDEX]) > CUT_THRESHOLD)
+            self.closing_openings.append(float(np.asarray(action).reshape(-1)[SERVO_COMMAND]))
+        self.cut_labels += int(float(np.asarray(taught).reshape(-1)[CUT_COMMAND]) > CUT_THRESHOLD)
         self.steps += 1
         return action, state
 
@@ -107,10 +106,11 @@ def _run(job: tuple) -> list[dict]:
     student's mean opening command while the teacher closed and the servo angle at the end, and
     for a miss the outcome of the teacher's taking over at step ``takeover``."""
     policy_path, handover, env_id, seeds, takeover = job
-    env = gym.make(env_id, **policy_env_kwargs(policy_path))
+    spec = resolve_policy(policy_path, {"handover": handover})
+    env = gym.make(env_id, **spec.env_kwargs)
     try:
         cfg = model_config(policy_path)
-        student = make_policy(policy_path, env, handover=handover)
+        student = build_policy(spec, env)
         teacher = make_policy(cfg["teacher"], env, **(cfg.get("teacher_options") or {}))
         labelled = LabelledStudent(student, teacher)
         out = []

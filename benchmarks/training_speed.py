@@ -19,7 +19,7 @@ import json
 import platform
 import time
 
-from agents import rllib_train
+from agents.training import rllib as rllib_train
 
 SB3_KEYS = {"minibatch_size": "batch_size", "num_epochs": "n_epochs", "lr": "learning_rate", "gamma": "gamma",
             "lambda_": "gae_lambda", "clip_param": "clip_range", "entropy_coeff": "ent_coef"}
@@ -27,7 +27,7 @@ SB3_KEYS = {"minibatch_size": "batch_size", "num_epochs": "n_epochs", "lr": "lea
 
 
 def rllib_speed(cfg: dict, iterations: int) -> dict:
-    from agents.ray_eval import connected
+    from agents.evaluation.ray_tasks import connected
 
     with connected("local"):
         algo = rllib_train.build_algorithm(cfg)
@@ -50,7 +50,7 @@ def sb3_speed(cfg: dict, iterations: int) -> dict:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from agents.train import build_vec_env
+    from agents.training.train import build_vec_env
 
     torch.set_num_threads(1)
     workers = int(cfg["num_env_runners"])

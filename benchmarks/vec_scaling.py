@@ -14,7 +14,7 @@ Vector envs measured, for each env id:
 * Stable-Baselines3 ``DummyVecEnv`` with 1 env, the single-process reference;
 * the same two kinds with workers that poll their pipe for up to 2 ms before they
   sleep on it (``AsyncVectorEnv, polling``: ``worker=berry_env.vector.polling_worker``;
-  ``SubprocVecEnv, polling``: ``agents.vec_env.PollingSubprocVecEnv``), which spares a
+  ``SubprocVecEnv, polling``: ``agents.training.vec_env.PollingSubprocVecEnv``), which spares a
   worker the slow first step after a sleep (below).
 
 Load: uniformly random actions from a seeded generator (the same sequence for every
@@ -160,7 +160,7 @@ def make_vec(kind: str, env_id: str, workers: int):
     if kind == "SubprocVecEnv":
         return SubprocVecEnv(fns, start_method="forkserver")
     if kind == "SubprocVecEnv, polling":
-        from agents.vec_env import PollingSubprocVecEnv
+        from agents.training.vec_env import PollingSubprocVecEnv
 
         return PollingSubprocVecEnv(fns, start_method="forkserver")
     if kind == "DummyVecEnv":

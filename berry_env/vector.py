@@ -26,7 +26,7 @@ update, say), and it is meant for at most one worker per core::
                         vector_kwargs={"worker": polling_worker, "context": "forkserver"})
 
 ``polling_worker_with(0.005)`` gives one that polls for another time.
-SB3's version is ``agents.vec_env.PollingSubprocVecEnv``.  This module needs only
+SB3's version is ``agents.training.vec_env.PollingSubprocVecEnv``.  This module needs only
 the standard library and Gymnasium.
 """
 

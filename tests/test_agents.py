@@ -13,8 +13,8 @@ import yaml
 
 import berry_env  # noqa: F401
 from agents.evaluation import evaluate, run_episode
-from agents.registry import make_policy
-from agents.residual import ResidualAgent, ResidualWrapper
+from agents.inference.registry import make_policy
+from agents.inference.residual import ResidualAgent, ResidualWrapper
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -34,7 +34,7 @@ def _smoke_config(tmp_path, **extra):
 
 
 def test_training_smoke_saves_loads_evaluates_and_resumes(tmp_path):
-    from agents.train import load_config, train
+    from agents.training.train import load_config, train
 
     cfg = load_config(_smoke_config(tmp_path))
     run = train(cfg, progress_bar=False)
@@ -65,9 +65,9 @@ def test_fine_tuning_starts_from_the_student_and_keeps_its_actor_through_the_war
     import torch
     from stable_baselines3 import PPO
 
-    from agents import distill
-    from agents.registry import make_policy
-    from agents.train import load_config, train
+    from agents.training import distill
+    from agents.inference.registry import make_policy
+    from agents.training.train import load_config, train
 
     dcfg = {"env_id": "berry_env/PickIsolated-v0", "env_kwargs": {"obs_mode": "camera"}, "teacher": "oracle",
             "history": 3, "net_arch": [16, 16], "rounds": 1, "episodes_per_round": 2, "eval_episodes": 1,
@@ -104,8 +104,8 @@ def test_off_policy_training_smoke_with_the_tqc_config(tmp_path):
     steps on PickIsolated-v0)."""
     from sb3_contrib import TQC
 
-    from agents.algorithms import load_sb3_model
-    from agents.train import load_config, train
+    from agents.inference.algorithms import load_sb3_model
+    from agents.training.train import load_config, train
 
     shipped = yaml.safe_load((ROOT / "configs" / "train" / "tqc_dense_residual.yaml").read_text())
     assert shipped["algo"] == "tqc" and shipped["residual"]
@@ -121,7 +121,7 @@ def test_off_policy_training_smoke_with_the_tqc_config(tmp_path):
     result = evaluate(str(run / "model.zip"), "berry_env/PickIsolated-v0", 1, seed=7)
     assert result["episodes"] == 1
     # a resume from a checkpoint continues with the replay buffer saved beside it
-    from agents.train import replay_buffer_path
+    from agents.training.train import replay_buffer_path
 
     ckpt = sorted((run / "checkpoints").glob("model_*_steps.zip"))[-1]
     saved = TQC.load(ckpt)
@@ -145,7 +145,7 @@ def test_off_policy_training_smoke_with_the_tqc_config(tmp_path):
 
 
 def test_training_config_errors_name_the_key(tmp_path):
-    from agents.train import load_config
+    from agents.training.train import load_config
 
     with pytest.raises(ValueError, match=r"unknown key\(s\) \['learning_rat'\]"):
         load_config(_smoke_config(tmp_path, learning_rat=0.1))
@@ -207,8 +207,8 @@ def test_a_residual_model_on_the_oracle_loads_as_a_residual_agent_on_the_oracle(
     """``residual_base: oracle`` trains in the wrapper on the oracle, is saved with it in its config,
     and ``make_policy`` of the model runs it on the oracle: each action is the oracle's plus the
     model's scaled correction (motion only)."""
-    from agents.residual import OracleBase, combine
-    from agents.train import load_config, train
+    from agents.inference.residual import OracleBase, combine
+    from agents.training.train import load_config, train
 
     cfg = load_config(_smoke_config(tmp_path, env_id="berry_env/PickDense-v0", env_kwargs={"obs_mode": "privileged"},
                                     residual_base="oracle", residual_scale=0.2, n_envs=1, vec_env="dummy",
@@ -240,7 +240,7 @@ def test_gated_residual_starts_at_the_oracles_first_backoff():
     skipping the episodes that end before (seed 2,100,000's has no back-off), so the agent's first
     observation shows the oracle backing off; with ``opening`` the correction has four actions, the
     fourth added to the oracle's opening."""
-    from agents.residual import combine
+    from agents.inference.residual import combine
 
     env = ResidualWrapper(gym.make("berry_env/PickDense-v0", obs_mode="privileged"), scale=0.3, base="oracle",
                           gate="after_backoff", opening=True)
@@ -283,7 +283,7 @@ def test_gated_residual_agent_is_the_oracle_until_its_first_backoff():
 
 
 def test_residual_gate_and_opening_are_checked(tmp_path):
-    from agents.train import load_config
+    from agents.training.train import load_config
 
     with pytest.raises(ValueError, match="residual gate must be one of .*'sometimes'"):
         ResidualWrapper(gym.make("berry_env/PickIsolated-v0"), scale=0.2, base="oracle", gate="sometimes")
@@ -298,7 +298,7 @@ def test_residual_gate_and_opening_are_checked(tmp_path):
 def test_a_gated_residual_model_trains_saves_and_loads_with_its_gate(tmp_path):
     """``residual_gate: after_backoff`` and ``residual_opening: true`` train, are saved in the run's
     config and come back through ``make_policy`` as a gated agent correcting the opening too."""
-    from agents.train import load_config, train
+    from agents.training.train import load_config, train
 
     cfg = load_config(_smoke_config(tmp_path, env_id="berry_env/PickDense-v0", env_kwargs={"obs_mode": "privileged"},
                                     residual_base="oracle", residual_gate="after_backoff", residual_opening=True,
@@ -318,7 +318,7 @@ def test_residual_base_is_checked():
 
 
 def _berry_train_only_keys(path) -> list:
-    from agents.zoo_train import BERRY_TRAIN_ONLY_KEYS
+    from agents.training.zoo import BERRY_TRAIN_ONLY_KEYS
 
     return sorted(set(yaml.safe_load(path.read_text())) & set(BERRY_TRAIN_ONLY_KEYS))
 
@@ -329,8 +329,8 @@ FINETUNE_CONFIGS = sorted(p for p in (ROOT / "configs" / "train").glob("*.yaml")
 
 
 def _zoo_cmd(train_config, *args):
-    """``python -m agents.zoo_train`` with the hyperparameters of ``configs/train/<train_config>``."""
-    return [sys.executable, "-m", "agents.zoo_train", "--train-config",
+    """``python -m agents.training.zoo`` with the hyperparameters of ``configs/train/<train_config>``."""
+    return [sys.executable, "-m", "agents.training.zoo", "--train-config",
             str(ROOT / "configs" / "train" / train_config), "--gym-packages", "berry_env", *args]
 
 
@@ -339,11 +339,11 @@ class _StopAfterReading(Exception):
 
 
 def _hyperparameters_rl_zoo3_reads(monkeypatch, tmp_path, argv):
-    """Run ``agents.zoo_train.main(argv)`` in this process until rl-zoo3 has read its hyperparameters
+    """Run ``agents.training.zoo.main(argv)`` in this process until rl-zoo3 has read its hyperparameters
     file; returns ``(algo, env id, hyperparameters)`` as rl-zoo3's ExperimentManager has them."""
     from rl_zoo3.exp_manager import ExperimentManager
 
-    from agents.zoo_train import main
+    from agents.training.zoo import main
 
     seen = {}
     real_read = ExperimentManager.read_hyperparameters
@@ -362,12 +362,12 @@ def _hyperparameters_rl_zoo3_reads(monkeypatch, tmp_path, argv):
 
 @pytest.mark.parametrize("path", TRAIN_CONFIGS, ids=[p.stem for p in TRAIN_CONFIGS])
 def test_rl_zoo3_reads_the_hyperparameters_of_the_train_config(path, monkeypatch, tmp_path):
-    """``agents.zoo_train --train-config`` gives rl-zoo3 the hyperparameters ``berry train`` trains
+    """``agents.training.zoo --train-config`` gives rl-zoo3 the hyperparameters ``berry train`` trains
     with: the same algorithm, env, steps, envs, policy, policy kwargs, algorithm kwargs and residual
     wrapper, and nothing else but the Monitor's ``is_success``."""
-    from agents.algorithms import algorithm_entry
-    from agents.train import load_config
-    from agents.zoo_train import MONITOR_KWARGS
+    from agents.inference.algorithms import algorithm_entry
+    from agents.training.train import load_config
+    from agents.training.zoo import MONITOR_KWARGS
 
     cfg = load_config(path)
     algo, env_id, hp = _hyperparameters_rl_zoo3_reads(monkeypatch, tmp_path, ["--train-config", str(path)])
@@ -380,7 +380,7 @@ def test_rl_zoo3_reads_the_hyperparameters_of_the_train_config(path, monkeypatch
             wrapper["gate"] = cfg["residual_gate"]
         if cfg["residual_opening"]:
             wrapper["opening"] = True
-        expected["env_wrapper"] = [{"agents.residual.ResidualWrapper": wrapper}]
+        expected["env_wrapper"] = [{"agents.inference.residual.ResidualWrapper": wrapper}]
     if cfg["env_kwargs"]:
         expected["env_kwargs"] = cfg["env_kwargs"]
     policy_kwargs = hp.pop("policy_kwargs", "dict()")
@@ -396,8 +396,8 @@ def test_rl_zoo3_reads_the_hyperparameters_of_the_train_config(path, monkeypatch
 
 @pytest.mark.parametrize("path", FINETUNE_CONFIGS, ids=[p.stem for p in FINETUNE_CONFIGS])
 def test_zoo_train_refuses_a_config_with_berry_train_only_keys(path):
-    from agents.train import load_config
-    from agents.zoo_train import zoo_hyperparams
+    from agents.training.train import load_config
+    from agents.training.zoo import zoo_hyperparams
 
     keys = re.escape(str(_berry_train_only_keys(path)))
     with pytest.raises(ValueError, match=keys + ": rl-zoo3 has no equivalent of these berry train keys"):
@@ -410,8 +410,8 @@ def test_rl_zoo3_builds_the_tqc_of_the_train_config(monkeypatch, tmp_path):
     from rl_zoo3.exp_manager import ExperimentManager
     from sb3_contrib import TQC
 
-    from agents.train import load_config
-    from agents.zoo_train import main
+    from agents.training.train import load_config
+    from agents.training.zoo import main
 
     cfg = load_config(ROOT / "configs" / "train" / "tqc_dense_residual.yaml")
     built = []
@@ -436,7 +436,7 @@ def test_rl_zoo3_builds_the_tqc_of_the_train_config(monkeypatch, tmp_path):
 
 
 def test_zoo_train_refuses_a_second_source_of_hyperparameters(tmp_path):
-    from agents.zoo_train import zoo_argv
+    from agents.training.zoo import zoo_argv
 
     config = ROOT / "configs" / "train" / "tqc_dense_residual.yaml"
     conf = tmp_path / "hp.yml"
@@ -476,12 +476,12 @@ def test_rl_zoo3_trains_the_tqc_residual_config(tmp_path):
 
 
 def test_zoo_train_runs_rl_zoo3_with_polling_workers(tmp_path):
-    """``python -m agents.zoo_train`` is rl-zoo3's script; with ``--vec-env subproc`` its envs run in
+    """``python -m agents.training.zoo`` is rl-zoo3's script; with ``--vec-env subproc`` its envs run in
     PollingSubprocVecEnv (rl-zoo3's ``default_vec_env_cls`` hook), and a short run trains and saves."""
     from rl_zoo3.exp_manager import ExperimentManager
 
-    from agents.vec_env import PollingSubprocVecEnv
-    from agents.zoo_train import configure
+    from agents.training.vec_env import PollingSubprocVecEnv
+    from agents.training.zoo import configure
 
     try:
         assert configure(["--algo", "ppo", "--vec-env", "subproc"]) is PollingSubprocVecEnv
@@ -499,7 +499,7 @@ def test_zoo_train_runs_rl_zoo3_with_polling_workers(tmp_path):
 
 
 def test_bench_reduced_writes_table_and_plot(tmp_path):
-    from agents.bench import run
+    from agents.evaluation.bench import run
 
     results = run(episodes=2, seed=2_000_000, workers=1, out=tmp_path, policies=[])
     assert {r["env_id"] for r in results} == {"berry_env/PickIsolated-v0", "berry_env/PickCluster-v0",
@@ -600,7 +600,7 @@ def test_bench_json_keeps_every_episode_and_check_reproduces_it(tmp_path):
     again and finds nothing to report; a record changed in the file is reported, naming its field."""
     import json
 
-    from agents.bench import check, run
+    from agents.evaluation.bench import check, run
 
     run(episodes=1, seed=2_000_000, workers=1, out=tmp_path, policies=[], oracle=False)
     saved = json.loads((tmp_path / "bench.json").read_text())

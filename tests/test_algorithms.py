@@ -1,4 +1,4 @@
-"""The table of algorithms (agents/algorithms.py): names, classes, and loading model zips as the
+"""The table of algorithms (agents/inference/algorithms.py): names, classes, and loading model zips as the
 algorithm that trained them."""
 
 import json
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from agents.algorithms import (ALGORITHMS, algorithm_class, algorithm_entry, algorithm_of_zip, load_sb3_model,
+from agents.inference.algorithms import (ALGORITHMS, algorithm_class, algorithm_entry, algorithm_of_zip, load_sb3_model,
                                model_config)
 
 ROOT = Path(__file__).resolve().parent.parent

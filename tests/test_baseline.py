@@ -177,7 +177,7 @@ def test_eval_with_two_workers_equals_one():
 
 
 def test_wilson_interval():
-    from agents.stats import wilson_interval
+    from agents.evaluation.stats import wilson_interval
 
     lo, hi = wilson_interval(27, 30)
     assert lo == pytest.approx(0.7438, abs=1e-3) and hi == pytest.approx(0.9654, abs=1e-3)

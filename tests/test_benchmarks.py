@@ -83,7 +83,7 @@ def test_oracle_failures_classifies_the_oracles_misses_and_pairs_its_variants(tm
     import gymnasium as gym
 
     from agents.evaluation import run_episode
-    from agents.registry import make_policy
+    from agents.inference.registry import make_policy
 
     text, figures = _run("oracle_failures.py", "--episodes", "4", "--variants", "late-opening", "--workers", "2",
                          tmp_path=tmp_path)

@@ -1,4 +1,4 @@
-"""A distilled student's closing head (agents/closing_head.py): fitted to the teacher's closing
+"""A distilled student's closing head (agents/inference/closing_head.py): fitted to the teacher's closing
 flags it takes the majority's decision where a mean squared error takes the labels' mean; it sets
 only the opening command, only where it says closing; a run that fits it alone on a trained
 student saves, resumes, loads and evaluates it; its config errors name the setting."""
@@ -14,9 +14,13 @@ import pytest
 import yaml
 
 import berry_env  # noqa: F401
-from agents import closing_head, distill
+from agents.inference import closing_head
+from agents.inference.history import HistoryPolicy
+from agents.training import closing_head as head_fitting
+from agents.training import distill
+from berry_env.tasks.base import SERVO_COMMAND
 from agents.evaluation import evaluate
-from agents.registry import make_policy
+from agents.inference.registry import make_policy
 
 ENV = "berry_env/PickIsolated-v0"
 
@@ -51,12 +55,12 @@ def test_on_mixed_flags_the_head_takes_the_majoritys_decision(tmp_path):
     flags[:70] = True
     flags[100:130] = True
     student = distill._new_student(cfg, gym.make(ENV, **cfg["env_kwargs"]))
-    head = closing_head.new_closing_head(student, cfg["net_arch"], 0, 0.01)
-    loss = closing_head.fit_closing_head(head, inputs, flags, 200, 100, np.random.default_rng(0))
+    head = head_fitting.new_closing_head(student, cfg["net_arch"], 0, 0.01)
+    loss = head_fitting.fit_closing_head(head, inputs, flags, 200, 100, np.random.default_rng(0))
     assert loss == pytest.approx(-(0.7 * np.log(0.7) + 0.3 * np.log(0.3)), abs=0.02)  # the flags' entropy
     assert closing_head.says_closing(head, first[0]) and not closing_head.says_closing(head, second[0])
     with pytest.raises(ValueError, match="200 inputs but 3 closing flags"):
-        closing_head.fit_closing_head(head, inputs, flags[:3], 1, 100, np.random.default_rng(0))
+        head_fitting.fit_closing_head(head, inputs, flags[:3], 1, 100, np.random.default_rng(0))
 
 
 class _Constant:
@@ -69,12 +73,12 @@ class _Constant:
 
 def test_the_head_sets_only_the_opening_command_and_only_where_it_says_closing():
     action = [0.1, -0.2, 0.3, 0.4, -0.5]
-    shut = distill.HistoryPolicy(_Constant(action), 2, closing_head=_Constant([0.7])).predict(np.zeros(4))[0]
-    assert shut[distill.SERVO_INDEX] == closing_head.SHUT_COMMAND == -1.0
-    assert np.array_equal(np.delete(shut, distill.SERVO_INDEX), np.delete(np.float32(action), distill.SERVO_INDEX))
-    kept = distill.HistoryPolicy(_Constant(action), 2, closing_head=_Constant([-0.7])).predict(np.zeros(4))[0]
+    shut = HistoryPolicy(_Constant(action), 2, closing_head=_Constant([0.7])).predict(np.zeros(4))[0]
+    assert shut[SERVO_COMMAND] == closing_head.SHUT_COMMAND == -1.0
+    assert np.array_equal(np.delete(shut, SERVO_COMMAND), np.delete(np.float32(action), SERVO_COMMAND))
+    kept = HistoryPolicy(_Constant(action), 2, closing_head=_Constant([-0.7])).predict(np.zeros(4))[0]
     assert np.array_equal(kept, np.float32(action))
-    assert np.array_equal(distill.HistoryPolicy(_Constant(action), 2).predict(np.zeros(4))[0], np.float32(action))
+    assert np.array_equal(HistoryPolicy(_Constant(action), 2).predict(np.zeros(4))[0], np.float32(action))
 
 
 def test_a_head_fitted_alone_on_a_trained_student_saves_resumes_loads_and_evaluates(tmp_path):
@@ -107,11 +111,11 @@ def test_a_head_fitted_alone_on_a_trained_student_saves_resumes_loads_and_evalua
     env = gym.make(ENV, obs_mode="camera")
     try:
         policy = make_policy(str(run / "model.zip"), env)
-        assert isinstance(policy, distill.HistoryPolicy) and policy.closing_head is not None
+        assert isinstance(policy, HistoryPolicy) and policy.closing_head is not None
     finally:
         env.close()
     assert evaluate(str(run / "model.zip"), ENV, 2, seed=900_000)["episodes"] == 2
-    from agents.train import _from_student
+    from agents.training.train import _from_student
 
     with pytest.raises(ValueError, match="the student has a closing head .* start from a student without one"):
         _from_student({"init_from": str(run / "model.zip"), "device": "cpu"}, PPO, None, tmp_path)

@@ -1,4 +1,4 @@
-"""``berry distill`` (agents/distill.py): a DAgger smoke run that trains, saves, resumes, loads and
+"""``berry distill`` (agents/training/distill.py): a DAgger smoke run that trains, saves, resumes, loads and
 evaluates; the student's history; the teacher's labels on the student's own states."""
 
 from __future__ import annotations
@@ -12,9 +12,11 @@ import pytest
 import yaml
 
 import berry_env  # noqa: F401
-from agents import distill
+from agents.inference.history import HistoryPolicy, stacked_space
+from agents.training import distill, fitting
+from berry_env.tasks.base import CUT_COMMAND, SERVO_COMMAND
 from agents.evaluation import evaluate
-from agents.registry import make_policy, policy_env_kwargs
+from agents.inference.registry import make_policy, resolve_policy
 
 ENV = "berry_env/PickIsolated-v0"
 CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs" / "distill").glob("*.yaml"))
@@ -53,11 +55,11 @@ def test_a_small_run_trains_saves_resumes_loads_and_evaluates(tmp_path):
     assert int(rows[2]["labelled_steps"]) > int(rows[1]["labelled_steps"])
     # the student loads by path, on the env it was trained on, and evaluates like any policy
     model = str(run / "model.zip")
-    assert policy_env_kwargs(model) == {"obs_mode": "camera"}
+    assert resolve_policy(model).env_kwargs == {"obs_mode": "camera"}
     env = gym.make(ENV, obs_mode="camera")
     try:
         policy = make_policy(model, env)
-        assert isinstance(policy, distill.HistoryPolicy) and policy.history == 3
+        assert isinstance(policy, HistoryPolicy) and policy.history == 3
     finally:
         env.close()
     result = evaluate(model, ENV, 2, seed=900_000)
@@ -70,7 +72,7 @@ def test_the_history_is_gymnasiums_frame_stack():
 
     stacked = FlattenObservation(FrameStackObservation(gym.make(ENV, obs_mode="camera"), 4, padding_type="reset"))
     plain = gym.make(ENV, obs_mode="camera")
-    history = distill.HistoryPolicy(None, 4)
+    history = HistoryPolicy(None, 4)
     a, _ = stacked.reset(seed=3)
     b, _ = plain.reset(seed=3)
     assert np.array_equal(a, history.stack(b))
@@ -81,7 +83,7 @@ def test_the_history_is_gymnasiums_frame_stack():
         a = stacked.step(action)[0]
         b = plain.step(action)[0]
         assert np.array_equal(a, history.stack(b))
-    assert stacked.observation_space == distill.stacked_space(plain.observation_space, 4)
+    assert stacked.observation_space == stacked_space(plain.observation_space, 4)
     stacked.close()
     plain.close()
 
@@ -89,7 +91,7 @@ def test_the_history_is_gymnasiums_frame_stack():
 def test_with_beta_one_the_rollouts_are_the_teachers_and_every_step_is_labelled():
     env = gym.make(ENV, obs_mode="camera")
     teacher = make_policy("oracle", env)
-    student = distill.HistoryPolicy(None, 2)  # never asked to act: beta = 1
+    student = HistoryPolicy(None, 2)  # never asked to act: beta = 1
     x, y, stats = distill.collect(env, teacher, student, [20, 21], 1.0, np.random.default_rng(0))
     reference = evaluate("oracle", ENV, 2, seed=20, env_kwargs={"obs_mode": "camera"})
     assert stats["success"] == reference["success_rate"]
@@ -100,8 +102,8 @@ def test_with_beta_one_the_rollouts_are_the_teachers_and_every_step_is_labelled(
     # then shuts the fingers, and each of its cuts comes while it closes
     closing = stats["teacher_closing"]
     assert closing.shape == (len(y),) and closing.dtype == bool and closing.any()
-    assert np.all(y[closing, distill.SERVO_INDEX] == -1.0)
-    assert np.all(closing[y[:, distill.CUT_INDEX] > 0.0])
+    assert np.all(y[closing, SERVO_COMMAND] == -1.0)
+    assert np.all(closing[y[:, CUT_COMMAND] > 0.0])
     first = reference["episodes_detail"][0]["steps"]
     for flags in (closing[:first], closing[first:]):
         assert flags.any() and flags[np.argmax(flags):].all()
@@ -114,7 +116,7 @@ def test_training_episodes_take_the_train_env_ids_in_turn():
     dense = "berry_env/PickDense-v0"
     envs = [gym.make(ENV, obs_mode="camera"), gym.make(dense, obs_mode="camera")]
     teachers = [make_policy("oracle", e) for e in envs]
-    student = distill.HistoryPolicy(None, 2)
+    student = HistoryPolicy(None, 2)
     x, y, stats = distill.collect(envs, teachers, student, [20, 21], 1.0, np.random.default_rng(0))
     first, _, one = distill.collect(envs[0], teachers[0], student, [20], 1.0, np.random.default_rng(0))
     second, _, two = distill.collect(envs[1], teachers[1], student, [21], 1.0, np.random.default_rng(0))
@@ -143,23 +145,23 @@ def test_config_errors_name_the_key(tmp_path):
 def test_the_cut_steps_weight():
     labels = np.full((10, 5), -1.0, dtype=np.float32)
     labels[[3, 7], 4] = 1.0
-    assert distill.cut_weight_of(labels, "balanced") == 4.0  # 8 steps without a cut, 2 with one
-    assert distill.cut_weight_of(labels, 10) == 10.0
-    assert distill.cut_weight_of(labels[:3], "balanced") == 1.0  # no cut at all
+    assert fitting.cut_weight_of(labels, "balanced") == 4.0  # 8 steps without a cut, 2 with one
+    assert fitting.cut_weight_of(labels, 10) == 10.0
+    assert fitting.cut_weight_of(labels[:3], "balanced") == 1.0  # no cut at all
 
 
 def test_the_close_margin_moves_only_the_servos_shut_labels():
     labels = np.array([[1.0, -1.0, 0.5, -1.0, -1.0], [0.0, 0.0, -1.0, -0.06, 1.0], [-1.0, 1.0, 0.0, 1.0, -1.0]],
                       dtype=np.float32)
-    assert np.array_equal(distill.fit_targets(labels), labels)
-    moved = distill.fit_targets(labels, 1.0)
-    assert moved[0, distill.SERVO_INDEX] == -2.0
-    moved[0, distill.SERVO_INDEX] = -1.0
+    assert np.array_equal(fitting.fit_targets(labels), labels)
+    moved = fitting.fit_targets(labels, 1.0)
+    assert moved[0, SERVO_COMMAND] == -2.0
+    moved[0, SERVO_COMMAND] = -1.0
     assert np.array_equal(moved, labels)  # motion, open servo and cut labels as they were
-    assert labels[0, distill.SERVO_INDEX] == -1.0  # the labels themselves untouched
-    labels[2, distill.SERVO_INDEX] = -1.0
-    only = distill.fit_targets(labels, 1.0, where=np.array([False, True, True]))
-    assert only[0, distill.SERVO_INDEX] == -1.0 and only[2, distill.SERVO_INDEX] == -2.0  # where the teacher closes
+    assert labels[0, SERVO_COMMAND] == -1.0  # the labels themselves untouched
+    labels[2, SERVO_COMMAND] = -1.0
+    only = fitting.fit_targets(labels, 1.0, where=np.array([False, True, True]))
+    assert only[0, SERVO_COMMAND] == -1.0 and only[2, SERVO_COMMAND] == -2.0  # where the teacher closes
 
 
 def test_on_mixed_labels_the_close_margin_shuts_the_fingers(tmp_path):
@@ -173,12 +175,12 @@ def test_on_mixed_labels_the_close_margin_shuts_the_fingers(tmp_path):
     finally:
         env.close()
     labels = np.full((100, 5), -1.0, dtype=np.float32)
-    labels[70:, distill.SERVO_INDEX] = -0.06
+    labels[70:, SERVO_COMMAND] = -0.06
     commands = {}
     for margin in (0.0, 1.0):
         model = distill._new_student(cfg, gym.make(ENV, **cfg["env_kwargs"]))
-        distill.fit(model, inputs, labels, 300, 100, np.random.default_rng(0), close_margin=margin)
-        commands[margin] = float(distill.HistoryPolicy(model, 1).predict(inputs[0])[0][distill.SERVO_INDEX])
+        fitting.fit(model, inputs, labels, 300, 100, np.random.default_rng(0), close_margin=margin)
+        commands[margin] = float(HistoryPolicy(model, 1).predict(inputs[0])[0][SERVO_COMMAND])
     assert commands[0.0] == pytest.approx(-0.718, abs=0.02)
     assert commands[1.0] == -1.0  # past the bound, clipped to it by predict
 
@@ -204,8 +206,8 @@ def test_the_student_standardises_its_inputs_by_the_teachers_first_round(tmp_pat
     keep them; the saved student carries them and its portable actions are its torch actions."""
     from stable_baselines3 import PPO
 
-    from agents.portable_policy import PortablePolicy
-    from agents.standardise import MIN_STD, StandardisingExtractor
+    from agents.inference.portable import PortablePolicy
+    from agents.inference.standardise import MIN_STD, StandardisingExtractor
 
     cfg = distill.load_config(_config(tmp_path, rounds=1))
     run = distill.distill(cfg, progress_bar=False, log=lambda *_: None)
@@ -249,7 +251,7 @@ def test_teacher_noise_moves_the_rollouts_reproducibly(tmp_path):
     visits other states; the same generator state gives the same data."""
     env = gym.make(ENV, obs_mode="camera")
     teacher = make_policy("oracle", env)
-    student = distill.HistoryPolicy(None, 1)
+    student = HistoryPolicy(None, 1)
     clean_x, clean_y, _ = distill.collect(env, teacher, student, [30], 1.0, np.random.default_rng(0))
     noisy_x, noisy_y, _ = distill.collect(env, teacher, student, [30], 1.0, np.random.default_rng(0), teacher_noise=0.3)
     n = min(len(clean_x), len(noisy_x))

@@ -1,4 +1,4 @@
-"""A learned approach handed over to the paper's alignment and cut (agents/handover.py): the
+"""A learned approach handed over to the paper's alignment and cut (agents/inference/handover.py): the
 controller's swallow test is its own end of the search; the hand-over happens at the first step
 the fingers are open and the berry swallowed, never with the fingers near closed, and the inner
 policy is not asked again; an episode repeated is the same bits; a student's saved config and the
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import berry_env  # noqa: F401
-from agents.distill import HistoryPolicy
+from agents.inference.history import HistoryPolicy
 from agents.evaluation import run_episode
-from agents.handover import MIN_OPEN_SERVO, PaperHandover
-from agents.registry import make_policy
+from agents.inference.handover import MIN_OPEN_SERVO, PaperHandover
+from agents.inference.registry import make_policy
 from baselines import PaperController, Phase
 from berry_env.observation import decode_observation
 
@@ -186,7 +186,7 @@ def test_a_distillation_with_hand_over_saves_it_with_the_student(tmp_path):
     then loads (and was evaluated held out) handed over; a bad value is an error naming it."""
     import yaml
 
-    from agents import distill
+    from agents.training import distill
 
     cfg = {"env_id": ENV, "env_kwargs": {"obs_mode": "camera"}, "teacher": "oracle", "history": 2,
            "net_arch": [8], "rounds": 1, "episodes_per_round": 1, "eval_episodes": 1, "eval_workers": 1,

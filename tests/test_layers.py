@@ -1,9 +1,11 @@
 """The packages are layers that point one way, bottom to top: ``berry_env`` (the envs),
 ``baselines`` (the paper's controller, the Harvest controller, the privileged oracle),
-``agents`` (training, evaluation, the benchmark) and ``berry_cli`` (the ``berry`` command).
-A package imports only the ones below it, and no module imports another module's private
-(leading underscore) name.  Both are read from the source, so an import inside a function
-counts as much as one at the top of a file."""
+``agents`` (policies: what acts, what measures, what trains) and ``berry_cli`` (the ``berry``
+command).  A package imports only the ones below it; inside ``agents`` the same holds of
+``agents.inference`` < ``agents.evaluation`` < ``agents.training``; no module of ``agents``
+takes part in an import circle; and no module imports another module's private (leading
+underscore) name.  All are read from the source, so an import inside a function counts as much
+as one at the top of a file."""
 
 from __future__ import annotations
 
@@ -62,6 +64,14 @@ def _imports(path: Path):
                 yield node.lineno, node.args[0].value, None, ast.get_source_segment(source, node)
 
 
+AGENT_LAYERS = ("agents.inference", "agents.evaluation", "agents.training")
+"""Inside ``agents``, bottom to top: what acts, what measures, what makes policies."""
+
+
+def _agent_layer_of(module: str) -> int | None:
+    return next((k for k, layer in enumerate(AGENT_LAYERS) if module == layer or module.startswith(layer + ".")), None)
+
+
 def _layer_of(module: str) -> int | None:
     top = module.split(".")[0]
     return LAYERS.index(top) if top in LAYERS else None
@@ -83,6 +93,77 @@ def test_no_package_imports_a_package_above_it():
                 problems.append(f"{path.relative_to(ROOT)}:{line}: {LAYERS[own]} imports {LAYERS[layer]} "
                                 f"(above it): {text}")
     assert not problems, "imports that point up the layers " + " < ".join(LAYERS) + ":\n" + "\n".join(problems)
+
+
+def test_inside_agents_inference_evaluation_and_training_import_downwards_only():
+    problems = []
+    for path in _python_files():
+        own = _agent_layer_of(_module_name(path))
+        if own is None:
+            continue
+        for line, target, _names, text in _imports(path):
+            layer = _agent_layer_of(target)
+            if layer is not None and layer > own:
+                problems.append(f"{path.relative_to(ROOT)}:{line}: {AGENT_LAYERS[own]} imports {AGENT_LAYERS[layer]} "
+                                f"(above it): {text}")
+    assert not problems, "imports that point up the layers " + " < ".join(AGENT_LAYERS) + ":\n" + "\n".join(problems)
+
+
+def _agent_import_graph() -> dict[str, set[str]]:
+    """Module of ``agents`` -> the modules of ``agents`` it imports (a name imported from a package
+    counts as its submodule where there is one)."""
+    modules = {_module_name(p): p for p in _python_files() if _module_name(p).split(".")[0] == "agents"}
+    graph: dict[str, set[str]] = {m: set() for m in modules}
+    for module, path in modules.items():
+        for _line, target, names, _text in _imports(path):
+            for name in names or [None]:
+                dotted = f"{target}.{name}" if name else target
+                hit = dotted if dotted in modules else target if target in modules else None
+                if hit is not None and hit != module:
+                    graph[module].add(hit)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one node (Tarjan's algorithm), sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(found)
+
+
+def test_no_import_circle_inside_agents():
+    cycles = _cycles(_agent_import_graph())
+    assert not cycles, "modules of agents that import each other in a circle:\n" + "\n".join(map(str, cycles))
+
+
+def test_the_circle_check_finds_a_circle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
 
 
 def test_no_module_imports_a_private_name():

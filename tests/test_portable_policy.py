@@ -1,4 +1,4 @@
-"""The portable inference path (agents/portable_policy.py): agreement with torch's predict, the same
+"""The portable inference path (agents/inference/portable.py): agreement with torch's predict, the same
 bits whatever kernels torch, MKL, OpenBLAS, numpy and glibc would pick, and the unsupported policies."""
 
 import hashlib
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from agents.algorithms import load_sb3_model
-from agents.registry import make_policy
-from agents.portable_policy import PortablePolicy, inference_policy, portable_tanh
-from agents.residual import N_PHASES, ResidualAgent
+from agents.inference.algorithms import load_sb3_model
+from agents.inference.registry import make_policy
+from agents.inference.portable import PortablePolicy, inference_policy, portable_tanh
+from agents.inference.residual import N_PHASES, ResidualAgent
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ("ppo_dense_residual", "tqc_dense_residual")
@@ -78,7 +78,7 @@ import hashlib, json, sys
 import numpy as np
 from sb3_contrib import TQC
 from stable_baselines3 import PPO
-from agents.portable_policy import PortablePolicy
+from agents.inference.portable import PortablePolicy
 out = {}
 for name, algo in (("ppo_dense_residual", PPO), ("tqc_dense_residual", TQC)):
     model = algo.load(f"agents/policies/{name}.zip", device="cpu")
@@ -133,7 +133,7 @@ def _policies():
     from stable_baselines3.td3.policies import TD3Policy
     from torch import nn
 
-    from agents.standardise import StandardisingExtractor, set_statistics
+    from agents.inference.standardise import StandardisingExtractor, set_statistics
 
     obs, act = _box_spaces()
     lr = lambda _: 3e-4
@@ -223,7 +223,7 @@ def test_the_standardising_extractor_uses_the_datas_mean_and_spread_floored_and_
     import torch
     from stable_baselines3 import PPO
 
-    from agents.standardise import MIN_STD, StandardisingExtractor, set_statistics
+    from agents.inference.standardise import MIN_STD, StandardisingExtractor, set_statistics
 
     obs, act = _box_spaces()
     env = gym.make("Pendulum-v1")

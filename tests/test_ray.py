@@ -1,4 +1,4 @@
-"""Evaluation on Ray (``agents.ray_eval``): the same records as one process, a killed worker's chunk
+"""Evaluation on Ray (``agents.evaluation.ray_tasks``): the same records as one process, a killed worker's chunk
 run again with no episode lost or counted twice, and a real two-node cluster on this machine."""
 
 from __future__ import annotations
@@ -14,14 +14,15 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from agents import ray_eval  # noqa: E402
+from agents.evaluation import ray_tasks as ray_eval  # noqa: E402
 from agents.evaluation import EvaluationJob, evaluate, split_seeds  # noqa: E402
+from agents.inference.registry import resolve_policy  # noqa: E402
 
 ENV = "berry_env/PickIsolated-v0"
 
 KILLER = '''
 import os, signal
-from agents.registry import make_policy
+from agents.inference.registry import make_policy
 
 
 class KillOnce:
@@ -114,7 +115,7 @@ def test_a_head_and_a_worker_node_give_the_records_of_one_process(reference, tmp
 
         def jobs(cpus):
             assert cpus == 2
-            return [EvaluationJob("baseline", ENV, chunk, {}, {})
+            return [EvaluationJob(resolve_policy("baseline"), ENV, chunk, {})
                     for chunk in split_seeds(list(range(40, 46)), ray_eval.chunk_count(6, cpus))]
 
         records, nodes = ray_eval.run_on_ray(jobs, address)

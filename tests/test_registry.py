@@ -1,4 +1,4 @@
-"""The policy registry (agents.registry): the built-in names, SB3 model paths, registering more,
+"""The policy registry (agents.inference.registry): the built-in names, SB3 model paths, registering more,
 and the errors for what it does not know."""
 
 from pathlib import Path
@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import berry_env  # noqa: F401  (registers the ids)
-from agents import registry
-from agents.registry import BUILTIN_POLICIES, HarvestBaseline, RandomPolicy, make_policy, policy_names, register_policy
+from agents.inference import registry
+from agents.inference.registry import BUILTIN_POLICIES, make_policy, policy_names, register_policy
+from agents.inference.scripted import HarvestBaseline, RandomPolicy
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,8 +48,8 @@ def test_builtin_names_and_what_they_build(pick_env):
 def test_the_camera_controller_names_the_observation_it_needs(pick_env):
     from baselines import PaperController
 
-    assert registry.policy_env_kwargs("baseline-camera") == {"obs_mode": "camera"}
-    assert registry.policy_env_kwargs("baseline") == {}
+    assert registry.resolve_policy("baseline-camera").env_kwargs == {"obs_mode": "camera"}
+    assert registry.resolve_policy("baseline").env_kwargs == {}
     with pytest.raises(ValueError, match="obs_mode='camera'"):
         make_policy("baseline-camera", pick_env)
     env = gym.make("berry_env/PickIsolated-v0", obs_mode="camera")
@@ -67,13 +68,51 @@ def test_the_camera_controller_names_the_observation_it_needs(pick_env):
     assert result["damage_free_success_rate"] == 1.0
 
 
-def test_the_evaluator_and_the_command_use_the_registry(pick_env, clean_registry):
-    import agents.evaluation
+def test_the_evaluator_and_the_command_resolve_names_in_the_registry(clean_registry, capsys):
+    from agents.evaluation import evaluator
     from berry_cli import cli
 
-    assert agents.evaluation.make_policy is make_policy  # the evaluator makes its policies here
+    assert evaluator.resolve_policy is registry.resolve_policy  # the evaluator resolves its names here
     register_policy("still", StayStill)
-    assert isinstance(cli._make_policy("still", pick_env), StayStill)
+    assert cli.main(["eval", "--policy", "still", "--env", "berry_env/PickIsolated-v0", "--episodes", "1"]) == 0
+    assert "| berry_env/PickIsolated-v0 | still | 1 |" in capsys.readouterr().out
+
+
+def test_a_shipped_name_is_resolved_into_what_to_build():
+    policies = ROOT / "agents" / "policies"
+    student = registry.resolve_policy(str(policies / "student_dense_cameras.zip"))
+    assert (student.kind, student.algorithm, student.history, student.handover) == ("student", "ppo", 8, "paper")
+    assert student.env_kwargs == {"obs_mode": "cameras"} and student.residual is None
+    assert registry.resolve_policy(str(policies / "student_dense_cameras.zip"), {"handover": "none"}).handover == "none"
+    residual = registry.resolve_policy(str(policies / "ppo_dense_privileged_backoff.zip"))
+    assert residual.kind == "residual" and residual.env_kwargs == {"obs_mode": "privileged"}
+    assert residual.residual == {"scale": 0.3, "base": "oracle", "gate": "after_backoff", "opening": True}
+    tqc = registry.resolve_policy(str(policies / "tqc_dense_residual.zip"))
+    assert (tqc.kind, tqc.algorithm, tqc.residual["base"]) == ("residual", "tqc", "controller")
+    camera = registry.resolve_policy("baseline-camera", {"controller_overrides": None})
+    assert (camera.kind, camera.env_kwargs, camera.options) == ("factory", {"obs_mode": "camera"}, {})
+    rllib = registry.resolve_policy(str(policies / "rllib_ppo_isolated" / "checkpoint"))
+    assert rllib.kind == "rllib"
+    with pytest.raises(ValueError, match=r"handover is an option of a berry distill student"):
+        registry.resolve_policy(str(policies / "ppo_dense_residual.zip"), {"handover": "paper"})
+    with pytest.raises(ValueError, match=r"handover must be one of \['none', 'paper'\], got 'later'"):
+        registry.resolve_policy(str(policies / "student_dense_cameras.zip"), {"handover": "later"})
+    with pytest.raises(ValueError, match=r"unknown policy backend 'gpu'"):
+        registry.resolve_policy(str(policies / "ppo_dense_residual.zip"), {"backend": "gpu"})
+
+
+def test_an_evaluation_reads_a_models_saved_config_once(monkeypatch):
+    """From ``evaluate`` to the built policy, a student's saved config is read once, by
+    ``resolve_policy``: its algorithm, env kwargs, history and hand-over come from there."""
+    from agents.evaluation import evaluate
+    from agents.inference import algorithms
+
+    reads = []
+    real = algorithms.model_config
+    monkeypatch.setattr(algorithms, "model_config", lambda path: reads.append(path) or real(path))
+    result = evaluate(str(ROOT / "agents" / "policies" / "student_dense_cameras.zip"), "berry_env/PickIsolated-v0", 1,
+                      seed=9)
+    assert result["episodes"] == 1 and len(reads) == 1, reads
 
 
 def test_unknown_names_name_the_value_and_the_choices(pick_env):
@@ -125,8 +164,8 @@ def test_register_policy_refuses_what_it_cannot_name(clean_registry):
 
 
 def test_a_model_zip_goes_through_the_portable_backend(pick_env, monkeypatch):
-    from agents.portable_policy import PortablePolicy
-    from agents.residual import ResidualAgent
+    from agents.inference.portable import PortablePolicy
+    from agents.inference.residual import ResidualAgent
 
     monkeypatch.delenv("BERRY_POLICY_BACKEND", raising=False)
     path = ROOT / "agents" / "policies" / "ppo_dense_residual.zip"
@@ -159,11 +198,7 @@ def test_a_module_attribute_policy_is_evaluated_in_worker_processes_too(tmp_path
     two = evaluate("lab_policies:Rise", "berry_env/PickIsolated-v0", 2, seed=5, workers=2)
     assert [r["episode_hash"] for r in one["episodes_detail"]] == [r["episode_hash"] for r in two["episodes_detail"]]
     assert one["success_rate"] == 0.0 and all(r["steps"] == 11 for r in one["episodes_detail"])
-    env = gym.make("berry_env/PickIsolated-v0")
-    try:
-        assert type(cli._make_policy("lab_policies:Rise", env)).__name__ == "Rise"
-    finally:
-        env.close()
+    assert cli.main(["eval", "--policy", "lab_policies:Rise", "--env", "berry_env/PickIsolated-v0", "--episodes", "1"]) == 0
     for bad, match in (("lab_policies:Fall", "has no attribute 'Fall'"), ("no_such_module_x:Rise", "does not import")):
         with pytest.raises(ValueError, match=match):
             make_policy(bad, gym.make("berry_env/PickIsolated-v0"))

@@ -1,4 +1,4 @@
-"""Training with RLlib (``agents.rllib_train``): a short PPO run through ``berry train`` with its
+"""Training with RLlib (``agents.training.rllib``): a short PPO run through ``berry train`` with its
 checkpoint, a resumed run that goes on from its step count, and the checkpoint's policy evaluated
 by the project's evaluator."""
 
@@ -13,8 +13,9 @@ import yaml
 
 pytest.importorskip("ray.rllib")
 
-from agents.rllib_train import RLlibPolicy, load_config  # noqa: E402
-from agents.train import main as berry_train  # noqa: E402
+from agents.inference.rllib_policy import RLlibPolicy  # noqa: E402
+from agents.training.rllib import load_config  # noqa: E402
+from agents.training.train import main as berry_train  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -62,7 +62,7 @@ def test_sight_lines_in_the_copy_meet_what_they_meet_in_the_physics_world(env_id
 def test_sight_lines_along_the_camera_students_episodes():
     """The shipped camera student's own episodes (the gripper parting a cluster, fingers open and
     closing round the target): every line as in the physics world."""
-    from agents.registry import make_policy
+    from agents.inference.registry import make_policy
 
     env = gym.make("berry_env/PickDense-v0", obs_mode="cameras")
     try:

@@ -1,4 +1,4 @@
-"""agents.stats: the Wilson interval and the exact McNemar p-value, checked against exact
+"""agents.evaluation.stats: the Wilson interval and the exact McNemar p-value, checked against exact
 rational arithmetic (math.comb and fractions.Fraction), for small and for large runs."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("scipy")
 
-from agents.stats import mcnemar_exact_p, wilson_interval
+from agents.evaluation.stats import mcnemar_exact_p, wilson_interval
 
 
 def _wilson_closed_form(k: int, n: int, z: float) -> list[float]:

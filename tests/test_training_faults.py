@@ -48,7 +48,7 @@ def test_killed_worker_gives_a_clear_error_and_the_run_resumes_from_its_last_che
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
-    import agents.train as train_mod
+    import agents.training.train as train_mod
 
     class KillWorker(BaseCallback):
         """SIGKILLs training worker 1 (a real process, from outside it) once past KILL_AT steps."""

@@ -1,4 +1,4 @@
-"""Vector-env workers that poll their pipe (berry_env.vector, agents.vec_env): the same episodes
+"""Vector-env workers that poll their pipe (berry_env.vector, agents.training.vec_env): the same episodes
 as the stock workers, a polling time that is checked, and a connection that still blocks."""
 
 import functools
@@ -52,7 +52,7 @@ def test_polling_async_worker_gives_the_stock_workers_episodes():
 def test_polling_subproc_vec_env_gives_subproc_vec_envs_episodes():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    from agents.vec_env import PollingSubprocVecEnv
+    from agents.training.vec_env import PollingSubprocVecEnv
 
     def rollout(cls, **kwargs):
         venv = cls([functools.partial(gym.make, ENV_ID) for _ in range(2)], start_method="forkserver", **kwargs)
@@ -83,7 +83,7 @@ def test_a_bad_polling_time_is_named(bad):
 
 
 def test_a_bad_polling_time_fails_before_any_worker_starts():
-    from agents.vec_env import PollingSubprocVecEnv
+    from agents.training.vec_env import PollingSubprocVecEnv
 
     before = set(mp.active_children())
     with pytest.raises(ValueError, match="-1"):
@@ -110,7 +110,7 @@ def test_polling_connection_returns_what_comes_during_and_after_its_polling_time
 
 
 def test_training_config_checks_the_polling_time(tmp_path):
-    from agents.train import load_config
+    from agents.training.train import load_config
 
     path = tmp_path / "bad.yaml"
     path.write_text("algo: ppo\nenv_id: berry_env/PickIsolated-v0\ntotal_timesteps: 100\nseed: 1\n"
@@ -143,7 +143,7 @@ def _exit_while_building():
 
 
 def test_a_worker_that_cannot_build_its_env_is_named_with_its_error():
-    from agents.vec_env import PollingSubprocVecEnv, WorkerEnvBuildError
+    from agents.training.vec_env import PollingSubprocVecEnv, WorkerEnvBuildError
 
     before = set(mp.active_children())
     fns = [functools.partial(gym.make, ENV_ID), functools.partial(gym.make, ENV_ID, obs_mod="default")]
@@ -157,7 +157,7 @@ def test_a_worker_that_cannot_build_its_env_is_named_with_its_error():
 
 
 def test_berry_train_names_a_misspelt_env_kwarg(tmp_path, capsys):
-    from agents.train import main
+    from agents.training.train import main
 
     path = tmp_path / "typo.yaml"
     path.write_text("algo: ppo\nenv_id: berry_env/PickIsolated-v0\nenv_kwargs: {obs_mod: default}\nn_envs: 2\n"

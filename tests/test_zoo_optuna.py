@@ -33,9 +33,9 @@ TIMEOUT_S = 240
 
 
 def _worker_cmd(storage, study_name, seed, log_folder):
-    """One worker: rl-zoo3's script (through ``agents.zoo_train``) with the hyperparameters of
+    """One worker: rl-zoo3's script (through ``agents.training.zoo``) with the hyperparameters of
     ``configs/train/ppo_dense.yaml``, searching on PickIsolated-v0."""
-    return [sys.executable, "-m", "agents.zoo_train",
+    return [sys.executable, "-m", "agents.training.zoo",
             "--train-config", str(ROOT / "configs" / "train" / "ppo_dense.yaml"),
             "--env", "berry_env/PickIsolated-v0", "--gym-packages", "berry_env", "-n", "256",
             "--optimize", "--storage", storage, "--study-name", study_name,
@@ -102,7 +102,7 @@ def test_two_rl_zoo3_workers_share_one_optuna_study(tmp_path, backend):
         assert {k: t.params[k] for k in CHEAP} == CHEAP
         assert {"learning_rate", "one_minus_gamma", "net_arch", "activation_fn"} <= set(t.params)
         assert t.user_attrs["n_steps"] == 2 ** CHEAP["n_steps_pow"]  # set by rl-zoo3's PPO sampler
-    assert "agents.zoo_train" in study.user_attrs["command"]  # written by the first worker to load it
+    assert "agents.training.zoo" in study.user_attrs["command"]  # written by the first worker to load it
 
     # Which trials each worker ran, from Optuna's own log lines: each ran its --n-trials, the two sets are
     # disjoint and together make up the study, so the workers shared one study and one trial numbering.

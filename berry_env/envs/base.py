@@ -13,8 +13,8 @@ the same for all:
 * ``step``: check the action, the task's ``act``, one IR sample, the camera streams' images,
   the task's ``evaluate``.
 
-The observation is ``berry_env.observation``'s layout, relative to the task's current
-detection, with the task's extra values appended.
+The observation is the parts its mode lists (``OBSERVATION_MODES``), in ``berry_env.observation``'s
+layout, relative to the task's current detection, with the task's extra values appended.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -44,7 +44,6 @@ from berry_env.sim.specs import MaterialSpec, MountSpec, ServoSpec, SimSpec
 from berry_env.sim.world import BerryWorld
 from berry_env.tasks.pick import RewardWeights, inside_ring_all
 
-OBS_MODES = ("default", "privileged", "depth", "camera", "cameras")
 REWARD_TYPES = ("dense", "sparse")
 DEPTH_FAR = 0.30
 """[m] the depth image's far plane (255 = this far or farther)."""
@@ -52,6 +51,73 @@ DEPTH_SIZE = 48
 """[px] side of the depth image (SB3's default CnnPolicy needs at least 36 x 36)."""
 RENDER_WIDTH, RENDER_HEIGHT = 320, 240
 """[px] size of ``render()``'s RGB image."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ObservationPart:
+    """One part of an env's observation: ``space(env)`` gives its space, ``value(env)`` its value
+    now.  A flat part's value is a float32 vector, joined to the other flat parts of its mode in
+    the order the mode lists them; an ``image`` part's value is an image of its own, under
+    ``name`` in a Dict observation."""
+
+    name: str
+    space: Callable[[BerryEnv], spaces.Box]
+    value: Callable[[BerryEnv], np.ndarray]
+    image: bool = False
+
+
+STATE_PART = ObservationPart(
+    "state", lambda env: spaces.Box(*obsmod.state_bounds(env.geometry), dtype=np.float32), lambda env: env._state(),
+)
+"""The device's base vector, 13 values, only what the real gripper and camera give
+(``obsmod.STATE``): IR counts / ADC full scale, servo angle / phi_max, gripper origin - detected
+shoulder centre / 0.35 m, detected diameter / 60 mm, mount velocity / search speed, cut done (0/1)
+and elapsed time / time limit, clipped to their bounds."""
+PRIVILEGED_PART = ObservationPart(
+    "privileged",
+    lambda env: spaces.Box(-np.ones(obsmod.PRIVILEGED.size, np.float32), np.ones(obsmod.PRIVILEGED.size, np.float32),
+                           dtype=np.float32),
+    lambda env: env._privileged(),
+)
+"""The simulator's state, 20 values clipped to [-1, 1] (``obsmod.PRIVILEGED``): the target's
+offset / 0.35 m and diameter / 60 mm, the beam distances / 60 mm, the 3 nearest other berries'
+offsets / 0.35 m, the target's hanging, in-ring and damaged flags (0/1), other berries in the ring / 10."""
+DEPTH_PART = ObservationPart(
+    "depth", lambda env: spaces.Box(0, 255, shape=(1, DEPTH_SIZE, DEPTH_SIZE), dtype=np.uint8),
+    lambda env: env._depth_image(), image=True,
+)
+"""The container camera's depth image, looking up through the fingers: uint8, 1 x 48 x 48,
+0-255 for 0 to ``DEPTH_FAR`` (0.3 m)."""
+CAMERA_PART = ObservationPart(
+    "camera", lambda env: spaces.Box(obsmod.CAMERA.low, obsmod.CAMERA.high, dtype=np.float32),
+    lambda env: env._stream_values(env.camera_stream).astype(np.float32),
+)
+"""The platform camera's detection stream, 6 values (``obsmod.CAMERA``): gripper origin - the
+latest detected shoulder centre / 0.35 m, its diameter / 60 mm, its hidden fraction, its age / 1 s."""
+CONTAINER_CAMERA_PART = ObservationPart(
+    "container_camera",
+    lambda env: spaces.Box(obsmod.CONTAINER_CAMERA.low, obsmod.CONTAINER_CAMERA.high, dtype=np.float32),
+    lambda env: env._stream_values(env.container_stream).astype(np.float32),
+)
+"""The container camera's detection stream, 6 values as ``CAMERA_PART``'s (``obsmod.CONTAINER_CAMERA``)."""
+TASK_PART = ObservationPart(
+    "task", lambda env: spaces.Box(env.task.extra_layout.low, env.task.extra_layout.high, dtype=np.float32),
+    lambda env: np.asarray(env.task.extra_observation(env.world), dtype=np.float32),
+)
+"""The task's extra values (its ``extra_layout``, e.g. ``obsmod.HARVEST``), appended to every
+mode's flat parts where the task has them."""
+
+OBSERVATION_MODES: dict[str, tuple[ObservationPart, ...]] = {
+    "default": (STATE_PART,),
+    "privileged": (STATE_PART, PRIVILEGED_PART),
+    "depth": (STATE_PART, DEPTH_PART),
+    "camera": (STATE_PART, CAMERA_PART),
+    "cameras": (STATE_PART, CAMERA_PART, CONTAINER_CAMERA_PART),
+}
+"""Each ``obs_mode``'s parts.  Flat parts only: a ``Box``, their values joined; with an image: a
+``Dict`` of the flat parts' joined values under ``"state"`` and each image under its name."""
+OBS_MODES = tuple(OBSERVATION_MODES)
+"""The observation modes' names, in ``OBSERVATION_MODES``' order (the Pick envs take them all)."""
 
 _CONSTRUCTOR_KWARGS = (
     "render_mode", "obs_mode", "reward_type", "scene", "geometry",
@@ -193,6 +259,7 @@ class BerryEnv(gym.Env, EzPickle):
             raise ValueError(f"obs_mode={obs_mode!r} is not one of {list(self.obs_modes)} for {type(self).__name__}")
         if not (isinstance(reward_type, str) and reward_type in REWARD_TYPES):
             raise ValueError(f"reward_type={reward_type!r} is not one of {list(REWARD_TYPES)}")
+        parts = OBSERVATION_MODES[obs_mode]
         scene_over = {k: v for k, v in overrides.items() if k in cfgmod.SCENE_SCHEMA}
         sensor_over = {k: v for k, v in overrides.items() if k in cfgmod.SENSOR_SCHEMA}
         unknown = sorted(set(overrides) - set(scene_over) - set(sensor_over), key=repr)
@@ -217,7 +284,7 @@ class BerryEnv(gym.Env, EzPickle):
         self.mount_spec = MountSpec()
         self.world = BerryWorld(
             geometry, self.sim_spec, ServoSpec(), self.mount_spec, MaterialSpec(),
-            gui=render_mode == "human", visual=render_mode is not None or obs_mode == "depth",
+            gui=render_mode == "human", visual=render_mode is not None or any(p.image for p in parts),
         )
         self.ir_sensors = IRSensorArray(self.ir_spec, led_filter=sensor_cfg["led_filter"],
                                         calibration=sensor_cfg["calibration"])
@@ -227,41 +294,25 @@ class BerryEnv(gym.Env, EzPickle):
             rate_hz=sensor_cfg["camera_rate_hz"], latency_s=sensor_cfg["camera_latency_s"],
             correlation_time_s=sensor_cfg["camera_correlation_time_s"], max_hidden=sensor_cfg["camera_max_hidden"],
         )
-        self.camera_stream = CameraStream(camera_spec, self.dt) if obs_mode in ("camera", "cameras") else None
+        self.camera_stream = CameraStream(camera_spec, self.dt) if CAMERA_PART in parts else None
         """The platform camera's detection stream (``obs_mode="camera"`` and ``"cameras"``), else None."""
-        self.container_stream = ContainerCameraStream(camera_spec, self.dt) if obs_mode == "cameras" else None
+        self.container_stream = (ContainerCameraStream(camera_spec, self.dt) if CONTAINER_CAMERA_PART in parts
+                                 else None)
         """The container camera's detection stream (``obs_mode="cameras"``), else None."""
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.dt}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.task.action_size,), dtype=np.float32)
         low, high = obsmod.state_bounds(geometry)
         # the default observation's bounds, as float64 for the clip in every step
         self._state_low, self._state_high = low.astype(np.float64), high.astype(np.float64)
-        state_space = spaces.Box(low, high, dtype=np.float32)
-        extra = self.task.extra_layout
-        if extra is not None:
-            self.observation_space = spaces.Box(
-                np.concatenate([low, extra.low]).astype(np.float32),
-                np.concatenate([high, extra.high]).astype(np.float32), dtype=np.float32,
-            )
-        elif obs_mode == "privileged":
-            self.observation_space = spaces.Box(
-                np.concatenate([low, -np.ones(obsmod.PRIVILEGED.size, np.float32)]),
-                np.concatenate([high, np.ones(obsmod.PRIVILEGED.size, np.float32)]), dtype=np.float32,
-            )
-        elif obs_mode == "camera":
-            self.observation_space = spaces.Box(np.concatenate([low, obsmod.CAMERA.low]),
-                                                np.concatenate([high, obsmod.CAMERA.high]), dtype=np.float32)
-        elif obs_mode == "cameras":
-            self.observation_space = spaces.Box(
-                np.concatenate([low, obsmod.CAMERA.low, obsmod.CONTAINER_CAMERA.low]),
-                np.concatenate([high, obsmod.CAMERA.high, obsmod.CONTAINER_CAMERA.high]), dtype=np.float32)
-        elif obs_mode == "depth":
-            self.observation_space = spaces.Dict({
-                "state": state_space,
-                "depth": spaces.Box(0, 255, shape=(1, DEPTH_SIZE, DEPTH_SIZE), dtype=np.uint8),
-            })
-        else:
-            self.observation_space = state_space
+        if self.task.extra_layout is not None:
+            parts += (TASK_PART,)
+        self._flat_parts = tuple(p for p in parts if not p.image)
+        self._image_parts = tuple(p for p in parts if p.image)
+        flat = [p.space(self) for p in self._flat_parts]
+        box = flat[0] if len(flat) == 1 else spaces.Box(
+            np.concatenate([b.low for b in flat]), np.concatenate([b.high for b in flat]), dtype=np.float32)
+        self.observation_space = box if not self._image_parts else spaces.Dict(
+            {"state": box, **{p.name: p.space(self) for p in self._image_parts}})
         self._state_buffer = np.empty(obsmod.STATE.size, dtype=np.float64)
         self._episode_over = True
         self._closed = False
@@ -303,27 +354,13 @@ class BerryEnv(gym.Env, EzPickle):
         return self.task.detection
 
     def observation(self):
-        """The observation of the episode now (what ``reset`` and ``step`` return)."""
-        w, task = self.world, self.task
-        state = obsmod.encode_state(
-            self._state_buffer, self._ir_counts, w.servo_angle, w.mount_position() - task.detection.shoulder_centre,
-            task.detection.shoulder_diameter, w.mount_velocity, task.cut_done, w.sim_time, task.time_limit_s,
-            self.ir_spec, self.geometry, self.mount_spec,
-        )
-        # np.minimum(np.maximum(...)) is np.clip to the bit, at half its cost on 13 numbers
-        state = np.minimum(np.maximum(state, self._state_low), self._state_high).astype(np.float32)
-        extra = task.extra_observation(w)
-        if extra is not None:
-            return np.concatenate([state, extra]).astype(np.float32)
-        if self.obs_mode == "privileged":
-            return np.concatenate([state, self._privileged()]).astype(np.float32)
-        if self.obs_mode == "depth":
-            return {"state": state, "depth": self._depth_image()}
-        if self.obs_mode == "camera":
-            return np.concatenate([state, self._camera_values()]).astype(np.float32)
-        if self.obs_mode == "cameras":
-            return np.concatenate([state, self._camera_values(), self._container_values()]).astype(np.float32)
-        return state
+        """The observation of the episode now (what ``reset`` and ``step`` return): the parts of
+        its mode (``OBSERVATION_MODES``)."""
+        flat = [p.value(self) for p in self._flat_parts]
+        vector = flat[0] if len(flat) == 1 else np.concatenate(flat)
+        if not self._image_parts:
+            return vector
+        return {"state": vector, **{p.name: p.value(self) for p in self._image_parts}}
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -396,7 +433,19 @@ class BerryEnv(gym.Env, EzPickle):
             raise ValueError(f"action must be {want}, got a bool in {_short(action)}")
         return a
 
+    def _state(self) -> np.ndarray:
+        """``STATE_PART``'s value now: the default observation, clipped to its bounds, float32."""
+        w, task = self.world, self.task
+        state = obsmod.encode_state(
+            self._state_buffer, self._ir_counts, w.servo_angle, w.mount_position() - task.detection.shoulder_centre,
+            task.detection.shoulder_diameter, w.mount_velocity, task.cut_done, w.sim_time, task.time_limit_s,
+            self.ir_spec, self.geometry, self.mount_spec,
+        )
+        # np.minimum(np.maximum(...)) is np.clip to the bit, at half its cost on 13 numbers
+        return np.minimum(np.maximum(state, self._state_low), self._state_high).astype(np.float32)
+
     def _privileged(self) -> np.ndarray:
+        """``PRIVILEGED_PART``'s value now, float32."""
         w = self.world
         pos = w.mount_position()
         rel = w.fruit_states()[2] - pos
@@ -408,12 +457,6 @@ class BerryEnv(gym.Env, EzPickle):
         )
         return np.clip(extra, -1.0, 1.0).astype(np.float32)
 
-    def _camera_values(self) -> np.ndarray:
-        return self._stream_values(self.camera_stream)
-
-    def _container_values(self) -> np.ndarray:
-        return self._stream_values(self.container_stream)
-
     def _stream_values(self, stream) -> np.ndarray:
         """A detection stream's 6 observation values (``obsmod.encode_camera``); before its first
         detection: no offset, no size, all hidden, saturated age."""
@@ -424,6 +467,7 @@ class BerryEnv(gym.Env, EzPickle):
                                     latest.shoulder_diameter, latest.hidden, stream.age(w.sim_time))
 
     def _depth_image(self) -> np.ndarray:
+        """``DEPTH_PART``'s value now: uint8, 1 x 48 x 48, 0-255 for 0 to ``DEPTH_FAR``."""
         w, g = self.world, self.geometry
         c = w.image_client()
         eye = container_camera_position(w.mount_position(), g)
@@ -436,4 +480,5 @@ class BerryEnv(gym.Env, EzPickle):
         return np.rint(np.clip(depth / DEPTH_FAR, 0.0, 1.0) * 255.0).astype(np.uint8)[None]
 
 
-__all__ = ["BerryEnv", "DEPTH_FAR", "DEPTH_SIZE", "OBS_MODES", "REWARD_TYPES", "resolve_geometry"]
+__all__ = ["BerryEnv", "DEPTH_FAR", "DEPTH_SIZE", "OBSERVATION_MODES", "OBS_MODES", "REWARD_TYPES", "ObservationPart",
+           "resolve_geometry"]

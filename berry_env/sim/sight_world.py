@@ -1,5 +1,7 @@
-"""A collision-only copy of the bodies that can hide a camera's target, for the sight lines of the
-cameras' detection streams.
+"""The cameras' sight lines: ``count_blocked_lines`` counts those of a camera's view of a berry
+that another body blocks, cast in the physics world itself (only near the bodies in the way) or,
+for the cameras' detection streams, in ``SightWorld``, a collision-only copy of the bodies that
+can hide a camera's target.
 
 The physics world runs on Bullet's simple broadphase, which its determinism needs
 (``BerryWorld``), and that broadphase hands every ray to the narrow phase of every body, whatever
@@ -24,9 +26,13 @@ physics world is not touched: looking does not change what happens.
 
 from __future__ import annotations
 
+import numpy as np
+
+from berry_env import portable_math as pm
 from berry_env.sim.bullet import pybullet
 from berry_env.sim.gripper_body import GripperBody
-from berry_env.sim.plant import berry_scaling, create_berry_body, create_leaf_body, leaf_scaling, park_position
+from berry_env.sim.plant import (berry_bounding_radius, berry_scaling, create_berry_body, create_leaf_body,
+                                 leaf_bounding_radius, leaf_scaling, park_position)
 
 
 class SightWorld:
@@ -101,6 +107,14 @@ class SightWorld:
         hits = self.client.rayTestBatch([cam] * len(pts), pts, collisionFilterMask=mask)
         return [self._original.get(h[0], -1) for h in hits]
 
+    def count_first_hits_not_target(self, index: int, cam: np.ndarray, pts: np.ndarray, mask: int) -> int:
+        """How many of the sight lines from ``cam`` [m] to ``pts`` [m] first meet a body other than
+        berry ``index`` among the bodies whose filter group ``mask`` selects (every line cast here,
+        no collision filter changed)."""
+        target = self.world.berries[index].uid
+        hits = self.first_hits(cam.tolist(), pts.tolist(), mask)
+        return sum(1 for h in hits if h not in (-1, target))
+
     def close(self) -> None:
         try:
             self.client.disconnect()
@@ -108,4 +122,90 @@ class SightWorld:
             pass
 
 
-__all__ = ["SightWorld"]
+def _bounding_sizes(world) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """[m] every berry's length and bounding radius and every leaf's bounding radius, for the
+    scene ``world`` holds (computed once per scene, kept on the world)."""
+    if getattr(world, "_bounding_scene", None) is not world.scene:
+        world._bounding = (np.array([b.spec.shape.length for b in world.berries]),
+                           np.array([berry_bounding_radius(b.spec) for b in world.berries]),
+                           np.array([leaf_bounding_radius(lf.size, world.materials) for lf in world.scene.leaves]))
+        world._bounding_scene = world.scene
+    return world._bounding
+
+
+def count_blocked_lines(world, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool,
+                        leave_filters: bool = False) -> int:
+    """How many of the sight lines from ``cam`` [m] to ``pts`` [m] (points inside berry ``index``,
+    halfway to its axis; ``berry_env.perception.camera.sight_lines``) are blocked by another body
+    of the ``BerryWorld`` ``world`` (the gripper too, if ``gripper_placed``).
+
+    No body overlaps the target, so a line is blocked exactly when it meets a body other than
+    the target.  Only the lines that pass through some other fruit's or leaf's bounding sphere
+    are cast, and only against those bodies (and the gripper, if placed and in the way of some
+    line): Bullet's simple broadphase, which determinism needs, tests every ray against every
+    body (a ray that meets a hull costs 10-30 us, one that misses ~1 us, measured), so the rest
+    are left out of the test by their collision filter group for these rays.  Ground and gutter
+    are never in the way.
+
+    ``leave_filters``: change no body's collision filter, and count a line as blocked when the
+    first body it meets is not the target.  A filter change takes the body out of Bullet's
+    collision world and puts it back, which drops its contact points (and the solver's warm
+    start with them) and reorders the solver's work: the physics that follows differs in its
+    last bits.  Detections during an episode (the camera stream) use this, so looking does
+    not change what happens.  The lines are then cast in the world's ``SightWorld``, a copy of
+    the gripper and the body pools kept in a Bullet client of its own with a dynamic-AABB-tree
+    broadphase (see the module docstring): the physics world's simple broadphase runs every
+    ray's narrow phase against every body whatever the ray's mask (``python
+    benchmarks/env_speed.py``, "A camera's sight line"), the tree only against the bodies whose
+    boxes the ray passes.  Every line is cast: a line that meets no other body finds the target
+    or nothing (a clear line either way)."""
+    # imported here: berry_env.sim.world imports this module
+    from berry_env.sim.world import COLLIDE_ALL, COLLIDE_DEFAULT, COLLIDE_FRUIT, COLLIDE_LEAF
+    if leave_filters:
+        return world._sight_world().count_first_hits_not_target(
+            index, cam, pts, COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_placed else 0))
+    c = world.client
+    calyx, axis, _ = world.fruit_states()
+    others = [i for i in range(len(world.berries)) if i != index]
+    uids = [world.berries[i].uid for i in others] + [uid for uid, _ in world.leaves]
+    lengths, berry_radii, leaf_radii = _bounding_sizes(world)
+    centres = [calyx[others] + axis[others] * (lengths[others] / 2.0)[:, None]] if others else []
+    if world.leaves:
+        centres.append(np.array([c.getBasePositionAndOrientation(uid)[0] for uid, _ in world.leaves]))
+    centres = np.concatenate(centres) if centres else np.zeros((0, 3))
+    radii = np.concatenate([berry_radii[others], leaf_radii])
+    seg = pts - cam  # (n, 3)
+    rel = centres - cam  # (m, 3)
+    t = np.clip(pm.dot(seg[:, None, :], rel[None, :, :]) / pm.dot(seg, seg)[:, None], 0.0, 1.0)  # (n, m)
+    gap = cam + t[:, :, None] * seg[:, None, :] - centres[None]
+    meets = pm.dot(gap, gap) < radii[None] ** 2
+    rays = meets.any(axis=1)
+    gripper_in_way = False
+    if gripper_placed:  # the gripper's bounding box, from Bullet, against each line (slab test)
+        gripper = world.gripper
+        boxes = np.array([c.getAABB(gripper.uid, link) for link in range(-1, gripper.num_links)])
+        low, high = boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_low, t_high = (low - cam) / seg, (high - cam) / seg
+        enter = np.nanmax(np.minimum(t_low, t_high), axis=1)
+        leave = np.nanmin(np.maximum(t_low, t_high), axis=1)
+        through = (enter <= leave) & (leave >= 0.0) & (enter <= 1.0)
+        gripper_in_way = bool(through.any())
+        rays |= through
+    if not rays.any():
+        return 0
+    left_out = [world.berries[index].uid] + [u for u, needed in zip(uids, meets.any(axis=0)) if not needed]
+    mask = COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_in_way else 0)
+    n = int(rays.sum())
+    filters = world._filters
+    try:
+        for uid in left_out:
+            c.setCollisionFilterGroupMask(uid, -1, 0, COLLIDE_ALL)
+        hits = c.rayTestBatch([cam.tolist()] * n, pts[rays].tolist(), collisionFilterMask=mask)
+    finally:  # each body's own filter back before anything else runs
+        for uid in left_out:
+            c.setCollisionFilterGroupMask(uid, -1, *filters[uid])
+    return sum(1 for h in hits if h[0] != -1)
+
+
+__all__ = ["SightWorld", "count_blocked_lines"]

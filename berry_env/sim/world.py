@@ -32,10 +32,9 @@ from berry_env import portable_math as pm
 from berry_env.sim.bullet import BulletClient, connect, pybullet
 from berry_env.gripper.geometry import GripperGeometry
 from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, TRAPDOOR_LINK, GripperBody
-from berry_env.sim.sight_world import SightWorld
+from berry_env.sim.sight_world import SightWorld, count_blocked_lines
 from berry_env.sim.plant import (
-    REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, create_leaf_body, leaf_bounding_radius,
-    park, place_berry, place_leaf,
+    REFERENCE_DIAMETER, BerryBody, create_berry_body, create_leaf_body, park, place_berry, place_leaf,
 )
 from berry_env.sim.render_mirror import RenderMirror
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
@@ -404,84 +403,12 @@ class BerryWorld:
         (lx, ly, depth) = PUNNET_SIZE
         return bool(abs(rel[0]) < lx / 2 and abs(rel[1]) < ly / 2 and -0.005 < rel[2] < depth + 0.02)
 
-    def _bounding_sizes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """[m] every berry's length and bounding radius and every leaf's bounding radius, for the
-        scene the world holds (computed once per scene)."""
-        if getattr(self, "_bounding_scene", None) is not self.scene:
-            self._bounding = (np.array([b.spec.shape.length for b in self.berries]),
-                              np.array([berry_bounding_radius(b.spec) for b in self.berries]),
-                              np.array([leaf_bounding_radius(lf.size, self.materials) for lf in self.scene.leaves]))
-            self._bounding_scene = self.scene
-        return self._bounding
-
     def count_blocked_lines(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool,
                             leave_filters: bool = False) -> int:
-        """How many of the sight lines from ``cam`` [m] to ``pts`` [m] (points inside berry ``index``,
-        halfway to its axis; ``berry_env.perception.camera.sight_lines``) are blocked by another
-        body (the gripper too, if ``gripper_placed``).
-
-        No body overlaps the target, so a line is blocked exactly when it meets a body other than
-        the target.  Only the lines that pass through some other fruit's or leaf's bounding sphere
-        are cast, and only against those bodies (and the gripper, if placed and in the way of some
-        line): Bullet's simple broadphase, which determinism needs, tests every ray against every
-        body (a ray that meets a hull costs 10-30 us, one that misses ~1 us, measured), so the rest
-        are left out of the test by their collision filter group for these rays.  Ground and gutter
-        are never in the way.
-
-        ``leave_filters``: change no body's collision filter, and count a line as blocked when the
-        first body it meets is not the target.  A filter change takes the body out of Bullet's
-        collision world and puts it back, which drops its contact points (and the solver's warm
-        start with them) and reorders the solver's work: the physics that follows differs in its
-        last bits.  Detections during an episode (the camera stream) use this, so looking does
-        not change what happens.  The lines are then cast in a copy of the gripper and the body
-        pools kept in a Bullet client of its own with a dynamic-AABB-tree broadphase
-        (``berry_env.sim.sight_world``): the physics world's simple broadphase runs every ray's
-        narrow phase against every body whatever the ray's mask (``python benchmarks/env_speed.py``,
-        "A camera's sight line"), the tree only against the bodies whose boxes the ray passes.
-        Every line is cast: a line that meets no other body finds the target or nothing (a clear
-        line either way)."""
-        if leave_filters:
-            return self._count_first_hits_not_target(index, cam, pts, gripper_placed)
-        c = self.client
-        calyx, axis, _ = self.fruit_states()
-        others = [i for i in range(len(self.berries)) if i != index]
-        uids = [self.berries[i].uid for i in others] + [uid for uid, _ in self.leaves]
-        lengths, berry_radii, leaf_radii = self._bounding_sizes()
-        centres = [calyx[others] + axis[others] * (lengths[others] / 2.0)[:, None]] if others else []
-        if self.leaves:
-            centres.append(np.array([c.getBasePositionAndOrientation(uid)[0] for uid, _ in self.leaves]))
-        centres = np.concatenate(centres) if centres else np.zeros((0, 3))
-        radii = np.concatenate([berry_radii[others], leaf_radii])
-        seg = pts - cam  # (n, 3)
-        rel = centres - cam  # (m, 3)
-        t = np.clip(pm.dot(seg[:, None, :], rel[None, :, :]) / pm.dot(seg, seg)[:, None], 0.0, 1.0)  # (n, m)
-        gap = cam + t[:, :, None] * seg[:, None, :] - centres[None]
-        meets = pm.dot(gap, gap) < radii[None] ** 2
-        rays = meets.any(axis=1)
-        gripper_in_way = False
-        if gripper_placed:  # the gripper's bounding box, from Bullet, against each line (slab test)
-            boxes = np.array([c.getAABB(self.gripper.uid, link) for link in range(-1, self.gripper.num_links)])
-            low, high = boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t_low, t_high = (low - cam) / seg, (high - cam) / seg
-            enter = np.nanmax(np.minimum(t_low, t_high), axis=1)
-            leave = np.nanmin(np.maximum(t_low, t_high), axis=1)
-            through = (enter <= leave) & (leave >= 0.0) & (enter <= 1.0)
-            gripper_in_way = bool(through.any())
-            rays |= through
-        if not rays.any():
-            return 0
-        left_out = [self.berries[index].uid] + [u for u, needed in zip(uids, meets.any(axis=0)) if not needed]
-        mask = COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_in_way else 0)
-        n = int(rays.sum())
-        try:
-            for uid in left_out:
-                c.setCollisionFilterGroupMask(uid, -1, 0, COLLIDE_ALL)
-            hits = c.rayTestBatch([cam.tolist()] * n, pts[rays].tolist(), collisionFilterMask=mask)
-        finally:  # each body's own filter back before anything else runs
-            for uid in left_out:
-                c.setCollisionFilterGroupMask(uid, -1, *self._filters[uid])
-        return sum(1 for h in hits if h[0] != -1)
+        """How many of the sight lines from ``cam`` [m] to ``pts`` [m] (points inside berry ``index``)
+        another body blocks, the gripper too if ``gripper_placed``; with ``leave_filters`` no
+        body's collision filter changes (``berry_env.sim.sight_world.count_blocked_lines``)."""
+        return count_blocked_lines(self, index, cam, pts, gripper_placed, leave_filters)
 
     @property
     def sight_client(self):
@@ -489,10 +416,9 @@ class BerryWorld:
         (``berry_env.sim.sight_world``), for measurements; None before the first stream image."""
         return None if self._sight is None else self._sight.client
 
-    def _count_first_hits_not_target(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool) -> int:
-        """How many of the sight lines from ``cam`` [m] to ``pts`` [m] first meet a body other than
-        berry ``index``: fruit, leaves and, if ``gripper_placed``, the gripper (every line cast in
-        the sight world, no collision filter changed; ``count_blocked_lines(..., leave_filters=True)``)."""
+    def _sight_world(self) -> SightWorld:
+        """The copy of this world's gripper and body pools the sight lines are cast in without a
+        filter change (``berry_env.sim.sight_world``), built at its first use."""
         if self._sight is None:
             client = _CachedBulletClient(connection_mode=pybullet.DIRECT)
             client.unloadPlugin(client.loadPlugin("tinyRendererPlugin"))
@@ -501,10 +427,7 @@ class BerryWorld:
                 {link: _GRIPPER_LINK_FILTER for link in _GRIPPER_COLLIDING_LINKS},
                 _GRIPPER_PARK, _NO_WORKSPACE,
             )
-        target = self.berries[index].uid
-        hits = self._sight.first_hits(cam.tolist(), pts.tolist(),
-                                      COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_placed else 0))
-        return sum(1 for h in hits if h not in (-1, target))
+        return self._sight
 
     # ----------------------------------------------------------------- reading
     def fruit_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

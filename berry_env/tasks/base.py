@@ -23,6 +23,12 @@ from berry_env.berry.shape import BerryShape
 from berry_env.perception.camera import Detection, detect
 from berry_env.tasks.rules import BerryRules, EpisodeState
 
+MOTION_COMMANDS = slice(0, 3)
+"""The mount's velocity commands x, y, z in a Pick action (each x the mount's speed, m/s)."""
+SERVO_COMMAND = 3
+"""The servo's opening command's index in a Pick action (-1: the fingers shut, 1: fully open)."""
+CUT_COMMAND = 4
+"""The cut command's index in a Pick action."""
 CUT_THRESHOLD = 0.5
 """The cut command (action[4]) above which the cut sequence runs (and Harvest's travel and empty
 commands, action[5] and action[6], likewise).  Ours: above 0, a uniformly random policy would end
@@ -92,4 +98,4 @@ class BerryTask:
         return None
 
 
-__all__ = ["CUT_THRESHOLD", "BerryTask", "start_position"]
+__all__ = ["CUT_COMMAND", "CUT_THRESHOLD", "MOTION_COMMANDS", "SERVO_COMMAND", "BerryTask", "start_position"]

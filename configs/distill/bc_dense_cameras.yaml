@@ -1,6 +1,6 @@
 # Behaviour cloning of the oracle on PickDense-v0 by a student that sees the default observation
 # and both camera streams (obs_mode cameras: the platform camera's and the container camera's)
-# over its last 8 steps, from 200 of the oracle's own episodes (beta_decay 1) (agents/distill.py):
+# over its last 8 steps, from 200 of the oracle's own episodes (beta_decay 1) (agents/training/distill.py):
 # berry distill --config configs/distill/bc_dense_cameras.yaml
 env_id: berry_env/PickDense-v0
 env_kwargs:

@@ -1,6 +1,6 @@
 # Behaviour cloning of the oracle on PickDense-v0 by a student that reads what the oracle reads
 # (obs_mode privileged) over its last 8 steps, from 200 of the oracle's own episodes (beta_decay 1):
-# the start of configs/train/ppo_dense_privileged_finetune.yaml (agents/distill.py):
+# the start of configs/train/ppo_dense_privileged_finetune.yaml (agents/training/distill.py):
 # berry distill --config configs/distill/bc_dense_privileged.yaml
 env_id: berry_env/PickDense-v0
 env_kwargs:

@@ -1,7 +1,7 @@
 # A closing head for the shipped camera student (agents/policies/student_dense_cameras.zip, whose
 # weights stay as they are): a second network on the student's input, fitted to the teacher's
 # closing flag by a logistic loss, that sets the opening command to -1 wherever it says the
-# teacher would be closing on the target (agents/closing_head.py). The student acts in every
+# teacher would be closing on the target (agents/inference/closing_head.py). The student acts in every
 # episode (beta 0), with the head from round 1 on, so the head is fitted on the states the student
 # itself visits; the teacher is asked at every step, as in the student's own training. Episodes
 # are taken in turn from PickDense, PickIsolated, PickDense and PickCluster; held-out evaluation

@@ -1,6 +1,6 @@
 # The camera student's second stage (configs/distill/dagger_cameras_aimed_three_scenes.yaml: the
 # same first stage to go on from, seeds, scenes and settings) with the servo's shut labels fitted
-# 1.0 past the action's bound (close_margin; agents/distill.py fit_targets), so that where the
+# 1.0 past the action's bound (close_margin; agents/training/distill.py fit_targets), so that where the
 # labels mix shut and open the fitted command shuts the fingers instead of holding them part-open:
 # berry distill --config configs/distill/dagger_cameras_aimed_three_scenes_close_margin_1_0.yaml
 env_id: berry_env/PickDense-v0

@@ -1,5 +1,5 @@
 # DAgger: the privileged oracle distilled into a student that sees the default observation and the
-# platform camera's stream over its last 8 steps (agents/distill.py):
+# platform camera's stream over its last 8 steps (agents/training/distill.py):
 # berry distill --config configs/distill/dagger_dense_camera.yaml
 env_id: berry_env/PickDense-v0
 env_kwargs:

@@ -1,7 +1,7 @@
 # DAgger on PickDense-v0: the oracle taught to a student that sees the default observation and both
 # camera streams (obs_mode cameras: the platform camera's and the container camera's) over its last
 # 8 steps, the teacher placing its stop by the first look and cutting once closed and settled, as the
-# student can (agents/distill.py):
+# student can (agents/training/distill.py):
 # berry distill --config configs/distill/dagger_dense_cameras.yaml
 env_id: berry_env/PickDense-v0
 env_kwargs:

@@ -1,7 +1,7 @@
 # DAgger on PickDense-v0: the oracle aimed by both cameras (target_from: cameras, the stop and the
 # cut aim where the platform and container detections put the target) taught to a student that
 # sees the default observation and both camera streams (obs_mode cameras) over its last 8 steps
-# (agents/distill.py). The teacher's aim is then one the student's own input carries:
+# (agents/training/distill.py). The teacher's aim is then one the student's own input carries:
 # berry distill --config configs/distill/dagger_dense_cameras_aimed.yaml
 env_id: berry_env/PickDense-v0
 env_kwargs:

@@ -1,6 +1,6 @@
 # configs/distill/dagger_dense_cameras_aimed.yaml (the same teacher, student, seeds and settings)
 # with the servo's shut labels fitted 1.0 past the action's bound on the steps where the teacher
-# closes on the target (close_margin, close_margin_steps: closing; agents/distill.py fit_targets),
+# closes on the target (close_margin, close_margin_steps: closing; agents/training/distill.py fit_targets),
 # so that where those labels mix with open ones the fitted command shuts the fingers, while the
 # approach's labels are fitted as they are:
 # berry distill --config configs/distill/dagger_dense_cameras_aimed_closing_margin.yaml

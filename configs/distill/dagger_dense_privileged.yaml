@@ -1,6 +1,6 @@
 # DAgger: the privileged oracle distilled into a student that sees what the oracle reads (obs_mode
 # privileged) over its last 8 steps: the camera student's reference with perfect sensing
-# (agents/distill.py):
+# (agents/training/distill.py):
 # berry distill --config configs/distill/dagger_dense_privileged.yaml
 env_id: berry_env/PickDense-v0
 env_kwargs:

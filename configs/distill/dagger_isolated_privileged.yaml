@@ -1,5 +1,5 @@
 # DAgger on PickIsolated-v0, the oracle taught to a student on obs_mode=privileged over its last 8 steps:
-# a check of the distillation loop where the teacher's strategy is easy to follow (agents/distill.py).
+# a check of the distillation loop where the teacher's strategy is easy to follow (agents/training/distill.py).
 # berry distill --config configs/distill/dagger_isolated_privileged.yaml
 env_id: berry_env/PickIsolated-v0
 env_kwargs:

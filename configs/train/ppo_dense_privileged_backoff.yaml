@@ -1,11 +1,11 @@
 # PPO residual policy on top of the privileged oracle, PickDense-v0, acting only where the oracle's
-# strategy runs out: from its first back-off of an episode (agents/residual.py,
+# strategy runs out: from its first back-off of an episode (agents/inference/residual.py,
 # residual_gate: after_backoff), on the mount's motion and the opening. The oracle acts alone
 # until then, so an episode without a back-off is the oracle's to the bit; the training and
 # evaluation episodes are those that back off. Its final model is shipped as
 # agents/policies/ppo_dense_privileged_backoff.zip: 919 of 1,000 validation episodes (seeds
 # 3,000,000+) where the oracle picks 909, 90.5 % of the bench's PickDense episodes where the oracle picks 88.0 %
-# (docs/training.md):
+# (docs/experiments.md):
 # berry train --config configs/train/ppo_dense_privileged_backoff.yaml
 algo: ppo
 env_id: berry_env/PickDense-v0

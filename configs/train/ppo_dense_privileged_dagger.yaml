@@ -4,7 +4,7 @@
 # picks 70 %). The student's input is kept: obs_mode privileged over the last 8 steps. The step
 # size is the second privileged stage's (learning rate 3e-5, clip 0.05, rollouts of 2,048 steps),
 # so that each update moves a policy that already follows the oracle little. Its checkpoints pick
-# 83-85 % of the validation episodes (docs/training.md), so it is not shipped:
+# 83-85 % of the validation episodes (docs/experiments.md), so it is not shipped:
 # berry train --config configs/train/ppo_dense_privileged_dagger.yaml
 algo: ppo
 env_id: berry_env/PickDense-v0

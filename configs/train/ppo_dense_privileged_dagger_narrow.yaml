@@ -3,7 +3,7 @@
 # `berry distill --config configs/distill/dagger_dense_privileged_long.yaml` first), with a third
 # of its exploration noise (std 0.05 of the action range's half, init_log_std -3), so that the
 # training episodes stay closer to the deterministic policy that is evaluated. Its checkpoints pick
-# 81-86 % of the validation episodes (docs/training.md), so it is not shipped:
+# 81-86 % of the validation episodes (docs/experiments.md), so it is not shipped:
 # berry train --config configs/train/ppo_dense_privileged_dagger_narrow.yaml
 algo: ppo
 env_id: berry_env/PickDense-v0

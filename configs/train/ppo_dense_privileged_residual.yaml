@@ -1,9 +1,9 @@
-# PPO residual policy on top of the privileged oracle, PickDense-v0 (agents/residual.py,
+# PPO residual policy on top of the privileged oracle, PickDense-v0 (agents/inference/residual.py,
 # residual_base: oracle): the oracle picks; the policy, which sees the privileged state, the
 # oracle's flags and its proposed action, learns corrections to the mount's motion. Its 15
 # checkpoints pick 86-95 % of the validation episodes where the oracle picks 92 %, the best of them
 # 86.0 % of the bench's PickDense episodes against the oracle's 88.0 %: no more than random
-# corrections of its size move the oracle's rate (docs/training.md), so it is not shipped:
+# corrections of its size move the oracle's rate (docs/experiments.md), so it is not shipped:
 # berry train --config configs/train/ppo_dense_privileged_residual.yaml
 algo: ppo
 env_id: berry_env/PickDense-v0

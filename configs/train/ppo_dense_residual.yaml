@@ -1,4 +1,4 @@
-# PPO residual policy on top of the paper's controller, PickDense-v0 (agents/residual.py).
+# PPO residual policy on top of the paper's controller, PickDense-v0 (agents/inference/residual.py).
 algo: ppo
 env_id: berry_env/PickDense-v0
 env_kwargs: {}

@@ -1,4 +1,4 @@
-# PPO residual policy on top of the paper's controller, PickIsolated-v0 (agents/residual.py).
+# PPO residual policy on top of the paper's controller, PickIsolated-v0 (agents/inference/residual.py).
 algo: ppo
 env_id: berry_env/PickIsolated-v0
 env_kwargs: {}

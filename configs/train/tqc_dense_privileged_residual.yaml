@@ -1,8 +1,8 @@
-# TQC (sb3-contrib) residual policy on top of the privileged oracle, PickDense-v0 (agents/residual.py,
+# TQC (sb3-contrib) residual policy on top of the privileged oracle, PickDense-v0 (agents/inference/residual.py,
 # residual_base: oracle): the off-policy counterpart of ppo_dense_privileged_residual.yaml, on the
 # same env, seeds, residual and network. On the dense reward it learned to hold the target in the
 # ring until the time limit instead of letting the oracle cut (held-out 84, 88, 14, 0 % at 20k-80k
-# steps; stopped there), docs/training.md, "Privileged TQC, a residual on the oracle":
+# steps; ended there), docs/experiments.md, "Privileged TQC, a residual on the oracle":
 # berry train --config configs/train/tqc_dense_privileged_residual.yaml
 algo: tqc
 env_id: berry_env/PickDense-v0

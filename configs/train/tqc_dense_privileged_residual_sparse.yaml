@@ -1,6 +1,6 @@
 # TQC residual policy on top of the privileged oracle, PickDense-v0, on the sparse reward: the
 # configuration of tqc_dense_privileged_residual.yaml, whose dense-reward run learned to hold the
-# target in the ring until the time limit (docs/training.md, "Privileged TQC, a residual on the oracle"):
+# target in the ring until the time limit (docs/experiments.md, "Privileged TQC, a residual on the oracle"):
 # berry train --config configs/train/tqc_dense_privileged_residual_sparse.yaml
 algo: tqc
 env_id: berry_env/PickDense-v0

@@ -1,4 +1,4 @@
-# TQC (sb3-contrib) residual policy on top of the paper's controller, PickDense-v0 (agents/residual.py):
+# TQC (sb3-contrib) residual policy on top of the paper's controller, PickDense-v0 (agents/inference/residual.py):
 # the off-policy counterpart of ppo_dense_residual.yaml, same env, seeds and residual.
 algo: tqc
 env_id: berry_env/PickDense-v0

@@ -90,11 +90,11 @@ def model_config(path: str) -> dict:
     return {}
 
 
-def algorithm_of_zip(path: str) -> str | None:
-    """The algorithm a model zip was trained with, lower case: the ``algo`` of the training config
-    saved beside it (:func:`model_config`), else the algorithm whose own policy class the zip records
-    (its ``policy_module``), else None."""
-    algo = model_config(path).get("algo")
+def algorithm_of_zip(path: str, config: dict | None = None) -> str | None:
+    """The algorithm a model zip was trained with, lower case: the ``algo`` of its training config
+    (``config``, else the one saved beside it, :func:`model_config`), else the algorithm whose own
+    policy class the zip records (its ``policy_module``), else None."""
+    algo = (model_config(path) if config is None else config).get("algo")
     if algo:
         return str(algo).lower()
     try:
@@ -106,14 +106,14 @@ def algorithm_of_zip(path: str) -> str | None:
                  if entry.policy_module and module.startswith(entry.policy_module)), None)
 
 
-def load_sb3_model(path: str):
+def load_sb3_model(path: str, algorithm: str | None = None):
     """Load an SB3 (or sb3-contrib) model zip, on the CPU, as the algorithm it was trained with
-    (:func:`algorithm_of_zip`), or, where that is not known (or its package is not installed), as the
+    (``algorithm``, else :func:`algorithm_of_zip`), or, where that is not known (or its package is not installed), as the
     first algorithm of :data:`ALGORITHMS` that loads it; sb3-contrib's are skipped where it is not
     installed.  (SB3's ``load`` builds the model with the policy class the zip records, so
     ``SAC.load`` of a TQC zip succeeds and gives a SAC holding a TQC policy: the algorithm has to be
     known, not guessed by trying.)  ValueError, naming what each algorithm raised, if none loads it."""
-    known = algorithm_of_zip(path)
+    known = algorithm if algorithm is not None else algorithm_of_zip(path)
     missing = None
     if known is not None:
         try:

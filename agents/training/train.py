@@ -15,21 +15,21 @@ training seeds: held out), re-seeded before every evaluation so that each
 evaluation replays the same episodes.  Workers are ``SubprocVecEnv`` processes started by
 ``forkserver`` (SB3's default), built from ``gym.make`` of the registered id; they poll their
 pipe for ``worker_poll_s`` (default 2 ms) before they sleep on it
-(``agents.vec_env.PollingSubprocVecEnv``: the same episodes, faster on a virtual machine;
+(``agents.training.vec_env.PollingSubprocVecEnv``: the same episodes, faster on a virtual machine;
 ``worker_poll_s: 0`` turns the polling off).  A worker that cannot build its env (a misspelt
 env kwarg, say) stops the run with a ``WorkerEnvBuildError`` that gives the worker's own error.
 ``--resume CHECKPOINT.zip`` continues a run from a checkpoint.
 
 A residual policy (``residual: true``) learns corrections to a scripted base policy's motion,
-``residual_scale`` times its actions (``agents.residual.ResidualWrapper``); ``residual_base`` names
+``residual_scale`` times its actions (``agents.inference.residual.ResidualWrapper``); ``residual_base`` names
 the base: ``controller`` (the paper's controller, the default) or ``oracle`` (the privileged
 oracle, for a privileged reference policy); ``residual_gate: after_backoff`` lets the correction act
 only from the oracle's first back-off of an episode, and ``residual_opening: true`` corrects the
-opening too (``agents.residual``).
+opening too (``agents.inference.residual``).
 
 RL fine-tuning of a ``berry distill`` student: ``history: N`` wraps every env in Gymnasium's
 ``FrameStackObservation(env, N, padding_type="reset")`` and ``FlattenObservation`` (the student's
-input, ``agents.distill.HistoryPolicy``); ``init_from: RUN/model.zip`` starts PPO from that
+input, ``agents.inference.history.HistoryPolicy``); ``init_from: RUN/model.zip`` starts PPO from that
 student's weights (its network and input standardisation; the value network is new);
 ``init_log_std`` sets the policy's log standard deviation, the exploration noise, at the start
 (the distilled student's is PPO's initial 0, a standard deviation of half the action range); and
@@ -62,7 +62,8 @@ import gymnasium as gym
 import yaml
 
 import berry_env  # noqa: F401
-from agents.algorithms import algorithm_class
+from agents.inference.algorithms import algorithm_class
+from agents.training.config import check_config_keys, with_overrides
 from berry_env.config import load_yaml
 from berry_env.vector import DEFAULT_POLL_S, PIPE_ERRORS, check_poll_s
 
@@ -85,23 +86,6 @@ class WorkerCrashedError(RuntimeError):
     def __init__(self, message: str, dead: list, timestep: int, checkpoint: Path | None, resume_command: str):
         super().__init__(message)
         self.dead, self.timestep, self.checkpoint, self.resume_command = dead, timestep, checkpoint, resume_command
-
-
-def check_config_keys(cfg: dict, valid: set, required: set, path: str | Path) -> dict:
-    """``cfg`` (read from ``path``), or ValueError naming its unknown or missing keys."""
-    unknown = sorted(set(cfg) - valid)
-    if unknown:
-        raise ValueError(f"{path}: unknown key(s) {unknown}; valid keys: {sorted(valid)}")
-    missing = sorted(required - set(cfg))
-    if missing:
-        raise ValueError(f"{path}: missing key(s) {missing}")
-    return cfg
-
-
-def with_overrides(cfg: dict, **values) -> dict:
-    """``cfg`` with the command line's overrides set (the keys given a value other than None)."""
-    cfg.update({key: value for key, value in values.items() if value is not None})
-    return cfg
 
 
 def load_config(path: str | Path) -> dict:
@@ -132,7 +116,7 @@ def load_config(path: str | Path) -> dict:
         raise ValueError(f"{path}: init_from (a berry distill student) needs algo: ppo, got {cfg['algo']!r}")
     if cfg.get("init_log_std") is not None and not isinstance(cfg["init_log_std"], (int, float)):
         raise ValueError(f"{path}: init_log_std must be a number, got {cfg['init_log_std']!r}")
-    from agents.residual import RESIDUAL_BASES, check_gate
+    from agents.inference.residual import RESIDUAL_BASES, check_gate
 
     if cfg["residual_base"] not in RESIDUAL_BASES:
         raise ValueError(f"{path}: residual_base must be one of {RESIDUAL_BASES}, got {cfg['residual_base']!r}")
@@ -154,12 +138,12 @@ def load_config(path: str | Path) -> dict:
 def make_env(env_id: str, env_kwargs: dict, residual: bool, residual_scale: float, history: int | None = None,
              residual_base: str = "controller", residual_gate: str = "always", residual_opening: bool = False):
     """One env, as a top-level function so that SubprocVecEnv workers can rebuild it; with
-    ``residual``, seen through ``agents.residual.ResidualWrapper`` on ``residual_base`` (with its
+    ``residual``, seen through ``agents.inference.residual.ResidualWrapper`` on ``residual_base`` (with its
     ``residual_gate`` and ``residual_opening``); with
-    ``history``, its last ``history`` observations flat (``agents.distill.HistoryPolicy``'s input)."""
+    ``history``, its last ``history`` observations flat (``agents.inference.history.HistoryPolicy``'s input)."""
     env = gym.make(env_id, **env_kwargs)
     if residual:
-        from agents.residual import ResidualWrapper
+        from agents.inference.residual import ResidualWrapper
 
         env = ResidualWrapper(env, residual_scale, residual_base, residual_gate, residual_opening)
     if history:
@@ -173,7 +157,7 @@ def build_vec_env(cfg: dict, n_envs: int, seed: int, monitor_dir: Path | None, f
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.vec_env import PollingSubprocVecEnv
+    from agents.training.vec_env import PollingSubprocVecEnv
 
     fn = functools.partial(make_env, cfg["env_id"], cfg["env_kwargs"], cfg["residual"], cfg["residual_scale"],
                            cfg.get("history"), cfg.get("residual_base", "controller"),
@@ -403,10 +387,10 @@ def _from_student(cfg: dict, algo, env, out: Path):
     student ``cfg["init_from"]``, its log standard deviation set to ``init_log_std`` if given."""
     import torch
 
-    from agents.algorithms import model_config
+    from agents.inference.algorithms import model_config
 
     if model_config(str(cfg["init_from"])).get("closing_head_file"):
-        raise ValueError(f"init_from {cfg['init_from']}: the student has a closing head (agents.closing_head), "
+        raise ValueError(f"init_from {cfg['init_from']}: the student has a closing head (agents.inference.closing_head), "
                          "which PPO's single network cannot hold; start from a student without one")
     student = algo.load(cfg["init_from"], device=cfg["device"])
     if student.observation_space != env.observation_space or student.action_space != env.action_space:
@@ -462,22 +446,26 @@ def ship(run_dir: Path, dest: Path, which: str = "best") -> Path:
     return dest
 
 
-def main(argv=None) -> int:
-    from agents.vec_env import WorkerEnvBuildError
-
-    parser = argparse.ArgumentParser(prog="berry train", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", required=True)
-    parser.add_argument("--resume", default=None, help="a checkpoint zip to continue from")
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """``berry train``'s flags, on ``parser`` (for an SB3 config and a ``backend: rllib`` one alike)."""
+    parser.add_argument("--config", required=True, help="a training YAML (configs/train/*.yaml, configs/rllib/*.yaml)")
+    parser.add_argument("--resume", default=None,
+                        help="a checkpoint to continue from: a checkpoint zip (SB3), a checkpoint folder (RLlib)")
     parser.add_argument("--total-timesteps", type=int, default=None, help="override the config's total_timesteps")
     parser.add_argument("--out", default=None, help="override the config's out_dir")
-    parser.add_argument("--no-progress", action="store_true")
-    args = parser.parse_args(argv)
-    from agents.rllib_train import is_rllib_config
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (RLlib: no line per iteration)")
+    return parser
 
-    if is_rllib_config(args.config):  # backend: rllib (agents/rllib_train.py)
-        from agents.rllib_train import main as rllib_main
 
-        return rllib_main(argv)
+def run_command(args: argparse.Namespace) -> int:
+    """``berry train`` with parsed ``args``: SB3 training, or RLlib's for a ``backend: rllib`` config."""
+    from agents.training.rllib import is_rllib_config
+    from agents.training.vec_env import WorkerEnvBuildError
+
+    if is_rllib_config(args.config):  # backend: rllib (agents/training/rllib.py)
+        from agents.training.rllib import run_command as rllib_command
+
+        return rllib_command(args)
     cfg = with_overrides(load_config(args.config), total_timesteps=args.total_timesteps, out_dir=args.out)
     try:
         out = train(cfg, args.resume, progress_bar=not args.no_progress, config_path=args.config)
@@ -486,3 +474,8 @@ def main(argv=None) -> int:
         return 1
     print(f"trained {cfg['algo']} on {cfg['env_id']}: {out / 'model.zip'}")
     return 0
+
+
+def main(argv=None) -> int:
+    parser = add_arguments(argparse.ArgumentParser(prog="berry train", description=__doc__.split("\n\n")[0]))
+    return run_command(parser.parse_args(argv))

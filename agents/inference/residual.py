@@ -204,14 +204,14 @@ class ResidualAgent:
     SB3's ``predict`` (single env); ``gate`` and ``opening`` as ``ResidualWrapper``'s (before the
     gate opens the base acts alone and the model is not asked).
 
-    An SB3 model computes its corrections through ``agents.portable_policy.inference_policy`` with
+    An SB3 model computes its corrections through ``agents.inference.portable.inference_policy`` with
     ``backend`` (None: ``$BERRY_POLICY_BACKEND``, else ``portable``, the same bits on every CPU;
     ``torch``: the model's own ``predict``); any other object with ``predict(obs, deterministic=)`` is
     used as it is."""
 
     def __init__(self, model, env, scale: float, backend: str | None = None, base: str = "controller",
                  gate: str = "always", opening: bool = False) -> None:
-        from agents.portable_policy import inference_policy, is_sb3_model
+        from agents.inference.portable import inference_policy, is_sb3_model
 
         self.model = inference_policy(model, backend) if is_sb3_model(model) else model
         self.scale = float(scale)

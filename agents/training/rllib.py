@@ -11,21 +11,18 @@ Each run writes to ``out_dir``: ``config.yaml`` (the config it ran), ``progress.
 iteration: env steps so far, the mean return and length of the iteration's episodes, env steps per
 second) and ``checkpoint/`` (``Algorithm.save_to_path``, every ``checkpoint_every`` iterations and
 at the end).  ``--resume DIR`` continues from such a checkpoint, its step count included.
-``RLlibPolicy`` runs a checkpoint's policy (deterministic: the action distribution's mean) with
-SB3's ``predict``, so ``agents.evaluation`` evaluates it on held-out seeds like any other policy.
+``agents.inference.rllib_policy.RLlibPolicy`` runs a checkpoint's policy (deterministic: the
+action distribution's mean) with SB3's ``predict``, so ``agents.evaluation`` evaluates it on held-out seeds like any other policy.
 Needs the ``ray`` extra.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import time
 from pathlib import Path
 
-import numpy as np
-
-from berry_env import portable_math as pm
+from agents.training.config import check_config_keys, with_overrides
 from berry_env.config import load_yaml
 
 RLLIB_KEYS = {"backend", "algo", "env_id", "env_kwargs", "seed", "num_env_runners", "total_timesteps",
@@ -35,8 +32,6 @@ RLLIB_REQUIRED = {"backend", "algo", "env_id", "seed", "total_timesteps"}
 
 def load_config(path: str | Path) -> dict:
     """Read and check an RLlib training YAML; unknown or missing keys are errors naming them."""
-    from agents.train import check_config_keys
-
     cfg = check_config_keys(load_yaml(path), RLLIB_KEYS, RLLIB_REQUIRED, path)
     if cfg["backend"] != "rllib":
         raise ValueError(f"{path}: backend must be 'rllib' here, got {cfg['backend']!r}")
@@ -91,7 +86,7 @@ def train(cfg: dict, resume: str | Path | None = None, log=print) -> Path:
     checkpoint ``resume``); returns the final checkpoint's folder."""
     import yaml
 
-    from agents.ray_eval import connected
+    from agents.evaluation.ray_tasks import connected
 
     out = Path(cfg["out_dir"])
     out.mkdir(parents=True, exist_ok=True)
@@ -140,55 +135,13 @@ def _lifetime_steps(algo, result: dict | None = None) -> int:
     return int(value or 0)
 
 
-class RLlibPolicy:
-    """The policy of an RLlib PPO checkpoint (``train``'s ``out_dir/checkpoint``) with SB3's
-    ``predict``: the action distribution's mean (deterministic), clipped to the action space; with
-    ``sample=True``, an action drawn from the distribution (the diagonal Gaussian RLlib trains and,
-    by default, evaluates with) from a generator seeded per episode by ``seed`` (SB3's
-    ``deterministic`` flag is then not heeded)."""
-
-    def __init__(self, env, checkpoint: str | Path, sample: bool = False) -> None:
-        import torch
-        from ray.rllib.core import DEFAULT_MODULE_ID
-        from ray.rllib.core.rl_module.rl_module import RLModule
-
-        path = Path(checkpoint) / "learner_group" / "learner" / "rl_module" / DEFAULT_MODULE_ID
-        self.module = RLModule.from_checkpoint(str(path.resolve()))
-        self.torch = torch
-        self.low, self.high = env.action_space.low, env.action_space.high
-        self.size = int(np.prod(env.action_space.shape))
-        self.sample = bool(sample)
-        self.rng = np.random.default_rng(0)
-
-    def seed(self, seed: int) -> None:
-        """Seed the draws of ``sample=True`` (the evaluator calls this before each episode)."""
-        self.rng = np.random.default_rng(seed)
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        obs = self.torch.as_tensor(np.asarray(observation, dtype=np.float32)[None])
-        with self.torch.no_grad():
-            out = self.module.forward_inference({"obs": obs})
-        inputs = out["action_dist_inputs"][0].numpy().astype(np.float64)
-        action = inputs[: self.size]
-        if self.sample:  # [mean, log std]: RLlib's diagonal Gaussian
-            action = action + pm.exp(inputs[self.size : 2 * self.size]) * self.rng.normal(size=self.size)
-        return np.clip(action, self.low, self.high).astype(np.float32), state
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="berry train", description="Train RLlib's PPO from a backend: rllib config.")
-    parser.add_argument("--config", required=True)
-    parser.add_argument("--resume", default=None, help="a checkpoint folder to continue from")
-    parser.add_argument("--total-timesteps", type=int, default=None, help="override the config's total_timesteps")
-    parser.add_argument("--out", default=None, help="override the config's out_dir")
-    parser.add_argument("--no-progress", action="store_true", help="no line per iteration")
-    args = parser.parse_args(argv)
-    from agents.train import with_overrides
-
+def run_command(args) -> int:
+    """``berry train`` on a ``backend: rllib`` config, with its parsed flags
+    (``agents.training.train.add_arguments``)."""
     cfg = with_overrides(load_config(args.config), total_timesteps=args.total_timesteps, out_dir=args.out)
     checkpoint = train(cfg, args.resume, log=(lambda *_: None) if args.no_progress else print)
     print(f"trained RLlib PPO on {cfg['env_id']}: {checkpoint}")
     return 0
 
 
-__all__ = ["RLlibPolicy", "build_algorithm", "is_rllib_config", "load_config", "main", "train"]
+__all__ = ["build_algorithm", "is_rllib_config", "load_config", "run_command", "train"]

@@ -1,7 +1,7 @@
 """Evaluation on a Ray cluster: ``berry eval --ray [ADDRESS]`` and ``berry bench --ray [ADDRESS]``.
 
 The seeds of an evaluation are cut into chunks, and each chunk runs as one Ray task (one CPU):
-the task builds the env and the policy and runs its episodes with ``agents.evaluation.run_episode``,
+the task builds the env and the policy and runs its episodes with ``agents.evaluation.episodes.run_episode``,
 exactly as a ``--workers N`` worker process does, so the records are the same, record for record
 (the episode hashes included), with any number of nodes and CPUs.  A task whose worker process dies
 (a node lost, a process killed) is run again by Ray, up to ``MAX_RETRIES`` times; each chunk's
@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
+
+from agents.evaluation.episodes import run_chunk
 
 MAX_RETRIES = 3
 """How often Ray runs a chunk again after its worker process died (Ray's ``max_retries``)."""
@@ -61,11 +63,9 @@ def connected(address: str | None = "auto"):
 
 
 def _run_chunk(job):
-    """One chunk of an evaluation (an ``agents.evaluation.EvaluationJob``): (its records, the node
+    """One chunk of an evaluation (an ``agents.evaluation.episodes.EvaluationJob``): (its records, the node
     that ran it)."""
     import ray
-
-    from agents.evaluation import run_chunk
 
     return run_chunk(job), ray.get_runtime_context().get_node_id()
 
@@ -73,7 +73,7 @@ def _run_chunk(job):
 def run_on_ray(make_jobs: Callable[[int], list], address: str | None = "auto",
                on_done: Callable[[list[dict]], None] | None = None) -> tuple[list[dict], list[str]]:
     """Run an evaluation's chunks as Ray tasks on the cluster at ``address``: ``make_jobs(cpus)``
-    gives the chunks (``agents.evaluation.EvaluationJob``) for a cluster of ``cpus`` CPUs.  Returns
+    gives the chunks (``agents.evaluation.episodes.EvaluationJob``) for a cluster of ``cpus`` CPUs.  Returns
     every record, in chunk order, and the id of the node that ran each chunk; ``on_done(records)``
     is called as each chunk finishes (a progress bar)."""
     with connected(address) as ray:
@@ -93,9 +93,19 @@ def run_on_ray(make_jobs: Callable[[int], list], address: str | None = "auto",
     return [r for records, _ in results for r in records], [node for _, node in results]
 
 
+RAY_HELP = ("run the episodes as Ray tasks on the cluster at ADDRESS (host:port; 'auto', the default: join this "
+            "machine's Ray instance or start one; 'local': a new local one) instead of --workers processes: the "
+            "same records (needs the ray extra)")
+
+
+def add_ray_argument(parser) -> None:
+    """The ``--ray [ADDRESS]`` flag of ``berry eval`` and ``berry bench``, on ``parser``."""
+    parser.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS", help=RAY_HELP)
+
+
 def chunk_count(episodes: int, cpus: int) -> int:
     """How many chunks ``episodes`` episodes are cut into on ``cpus`` CPUs."""
     return max(1, min(episodes, TASKS_PER_CPU * max(1, cpus)))
 
 
-__all__ = ["MAX_RETRIES", "TASKS_PER_CPU", "chunk_count", "connected", "import_ray", "run_on_ray"]
+__all__ = ["MAX_RETRIES", "RAY_HELP", "TASKS_PER_CPU", "add_ray_argument", "chunk_count", "connected", "import_ray", "run_on_ray"]

@@ -20,21 +20,17 @@ import json
 import time
 from pathlib import Path
 
-from agents.evaluation import evaluate, markdown_table, paired_comparison
-from agents.registry import check_policy_name
+from agents.evaluation.evaluator import evaluate
+from agents.evaluation.ray_tasks import add_ray_argument
+from agents.evaluation.report import markdown_table, paired_comparison
+from agents.inference.registry import POLICY_DIR, PolicySpec, resolve_policy, shipped_policies
 
 BENCH_SEED = 2_000_000
 PICK_ENVS = ("berry_env/PickIsolated-v0", "berry_env/PickCluster-v0", "berry_env/PickDense-v0")
-POLICY_DIR = Path(__file__).resolve().parent / "policies"
 CAMERA_BASELINE = "baseline-camera"
 """The second controller row: the paper's controller re-targeting on the camera stream."""
 ORACLE_ROW = "oracle (privileged)"
 """The bench's name for the oracle's rows: it reads the true poses of the target and its peduncle."""
-
-
-def shipped_policies(policy_dir: Path = POLICY_DIR) -> list[Path]:
-    """The SB3 zips shipped with the package (``agents/policies/*.zip``)."""
-    return sorted(policy_dir.glob("*.zip"))
 
 
 def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str | Path = "results/bench",
@@ -43,37 +39,37 @@ def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str |
     shipped SB3 zips) and, with
     ``oracle``, the privileged oracle on every Pick env, seeds ``seed`` .. ``seed + episodes - 1``;
     write ``bench.md``, ``bench.json`` and ``bench.png`` under ``out`` and return the results.
-    A policy may also be any name ``agents.registry`` knows; an unknown one is a ValueError before
+    A policy may also be any name ``agents.inference.registry`` knows; an unknown one is a ValueError before
     anything runs.  With ``ray`` (a Ray address, ``"auto"`` or ``"local"``) the episodes run as Ray
     tasks on that cluster instead of ``workers`` processes: the same records."""
     if policies is None:
         policies = [CAMERA_BASELINE, *shipped_policies()]
     names = ["baseline"] + [str(p) for p in policies]
     names += ["oracle"] if oracle else []
-    for name in names:
-        check_policy_name(name)
+    specs = [resolve_policy(name) for name in names]  # every name checked before anything runs
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     if ray is not None:
-        from agents.ray_eval import connected
+        from agents.evaluation.ray_tasks import connected
 
         cluster = connected(ray)  # one connection for every evaluation of the bench
     else:
         cluster = contextlib.nullcontext()
     with cluster:
-        results = _evaluate_all(names, episodes, seed, workers, ray)
+        results = _evaluate_all(specs, episodes, seed, workers, ray)
     _write(results, names, episodes, seed, workers, out, oracle, time.time() - t0, ray)
     return results
 
 
-def _evaluate_all(names: list[str], episodes: int, seed: int, workers: int, ray: str | None) -> list[dict]:
+def _evaluate_all(specs: list[PolicySpec], episodes: int, seed: int, workers: int, ray: str | None) -> list[dict]:
     """Every bench row: each policy on each Pick env, paired with the controller's run."""
     results = []
     for env_id in PICK_ENVS:
         baseline = camera = None
-        for name in names:
-            r = evaluate(name, env_id, episodes, seed, workers, progress=True, ray=ray)
+        for spec in specs:
+            name = spec.name
+            r = evaluate(spec, env_id, episodes, seed, workers, progress=True, ray=ray)
             r["policy"] = Path(name).stem if name.endswith(".zip") else ORACLE_ROW if name == "oracle" else name
             if name == "baseline":
                 baseline = r
@@ -123,9 +119,13 @@ def check(reference: str | Path, workers: int = 2, ray: str | None = None) -> li
     means this machine reproduces the committed table exactly (wall time aside)."""
     import tempfile
 
-    ref = json.loads(Path(reference).read_text())
-    if not isinstance(ref, dict) or "rows" not in ref:
-        raise ValueError(f"{reference} is not a bench.json with per-episode records (run berry bench to write one)")
+    try:
+        ref = json.loads(Path(reference).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ValueError(f"--check {str(reference)!r}: not a readable bench.json ({exc})") from None
+    if not (isinstance(ref, dict) and {"rows", "episodes", "seed", "policies", "oracle"} <= set(ref)):
+        raise ValueError(f"--check {str(reference)!r} is not a bench.json with per-episode records "
+                         "(run berry bench to write one)")
     policies = [str(POLICY_DIR / p) if (POLICY_DIR / p).is_file() else p
                 for p in ref["policies"] if p not in ("baseline", "oracle")]
     with tempfile.TemporaryDirectory() as tmp:
@@ -179,12 +179,12 @@ def _plot(results: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="berry bench", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--seed", type=int, default=BENCH_SEED)
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", default="results/bench")
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """``berry bench``'s flags, on ``parser``."""
+    parser.add_argument("--episodes", type=int, default=50, help="episodes per env and policy (default 50)")
+    parser.add_argument("--seed", type=int, default=BENCH_SEED, help=f"the first seed (default {BENCH_SEED:,})")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (same results as 1; default 2)")
+    parser.add_argument("--out", default="results/bench", help="the folder of bench.md, bench.json, bench.png")
     parser.add_argument("--policy", action="append", default=None,
                         help="a policy to bench beside the controller (repeatable): an SB3 zip or a registered name; "
                              "default: baseline-camera and the shipped agents/policies/*.zip")
@@ -193,11 +193,12 @@ def main(argv=None) -> int:
     parser.add_argument("--check", metavar="BENCH_JSON", default=None,
                         help="run the bench that wrote this bench.json again and report every difference "
                              "(exit 1 if any): does this machine reproduce the committed table?")
-    parser.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS",
-                        help="run the episodes as Ray tasks on the cluster at ADDRESS (host:port; 'auto', the "
-                             "default: join this machine's Ray instance or start one; 'local': a new local one) "
-                             "instead of --workers processes: the same records")
-    args = parser.parse_args(argv)
+    add_ray_argument(parser)
+    return parser
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """``berry bench`` with parsed ``args``: the bench, or with ``--check`` its re-run and comparison."""
     if args.check:
         problems = check(args.check, args.workers, args.ray)
         for p in problems:
@@ -207,3 +208,12 @@ def main(argv=None) -> int:
         return 1 if problems else 0
     run(args.episodes, args.seed, args.workers, args.out, args.policy, oracle=not args.no_oracle, ray=args.ray)
     return 0
+
+
+def main(argv=None) -> int:
+    parser = add_arguments(argparse.ArgumentParser(prog="berry bench", description=__doc__.split("\n\n")[0]))
+    return run_command(parser.parse_args(argv))
+
+
+__all__ = ["BENCH_SEED", "CAMERA_BASELINE", "ORACLE_ROW", "PICK_ENVS", "add_arguments", "check", "compare_rows", "main",
+           "run", "run_command"]

@@ -20,7 +20,7 @@ evaluates the actor with operations whose result IEEE 754 fixes and whose order 
 
 Supported: ``ActorCriticPolicy`` (PPO, A2C) with a diagonal Gaussian action distribution, and the
 actors of SAC, TQC (sb3-contrib) and TD3 / DDPG, each with a flattening features extractor (SB3's
-``MlpPolicy``, or ``agents.standardise.StandardisingExtractor``: (x - mean) / std, elementwise in
+``MlpPolicy``, or ``agents.inference.standardise.StandardisingExtractor``: (x - mean) / std, elementwise in
 float64) over a Box observation, Box actions, layers ``Linear``, ``ReLU``, ``Tanh``,
 ``Identity``, ``Hardtanh``.  Anything else (CNN or dict features extractors, recurrent policies,
 gSDE, discrete actions, other activations) raises ``ValueError`` naming it; the caller can then
@@ -129,11 +129,11 @@ def _run_layers(layers: list[tuple], x: np.ndarray) -> np.ndarray:
 
 def _features_layers(extractor, where: str) -> list[tuple]:
     """The layers of a features extractor: none for SB3's ``FlattenExtractor`` (``MlpPolicy``'s), a
-    ``("standardise", mean, std)`` step for ``agents.standardise.StandardisingExtractor``;
+    ``("standardise", mean, std)`` step for ``agents.inference.standardise.StandardisingExtractor``;
     ValueError for any other."""
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
-    from agents.standardise import StandardisingExtractor
+    from agents.inference.standardise import StandardisingExtractor
 
     if type(extractor) is FlattenExtractor:
         return []

@@ -6,7 +6,7 @@ flags, which it updates from the world at every call, so asked at every step of 
 own episode its labels follow the student's trajectory).  The student is an SB3 ``PPO`` actor
 (``MlpPolicy``) whose input is the last ``history`` observations of the config's env (default
 plus camera stream with ``obs_mode: camera``), oldest first, the first one repeated before there
-are enough (:class:`HistoryPolicy`, which ``berry eval`` wraps around it; Gymnasium's
+are enough (``agents.inference.history.HistoryPolicy``, which ``berry eval`` wraps around it; Gymnasium's
 ``FrameStackObservation(env, history, padding_type="reset")`` then ``FlattenObservation`` give
 the same vectors, for RL fine-tuning).  DAgger round ``i``:
 
@@ -18,7 +18,7 @@ the same vectors, for RL fine-tuning).  DAgger round ``i``:
    student input with the teacher's action;
 2. add them to the data of all rounds (after round 0, with ``standardise: true``, the default,
    the student's inputs are standardised by that round's mean and spread per input, fixed from
-   then on: ``agents.standardise``) and fit the student's deterministic action (the Gaussian's
+   then on: ``agents.inference.standardise``) and fit the student's deterministic action (the Gaussian's
    mean) to the labels, ``epochs`` passes, Adam: the motion and servo commands by mean squared
    error, the cut command as the decision it is, by a logistic loss on its margin over the cut
    threshold (the student cuts when its command exceeds the threshold, as the env does); with
@@ -29,20 +29,20 @@ the same vectors, for RL fine-tuning).  DAgger round ``i``:
    ``cut_weight`` (``balanced``: the ratio of steps without a cut to steps with one, so both
    count alike; without it the fitted command never reaches the threshold);
 3. save the student (``round_<i>/model.zip``), evaluate it on ``eval_episodes`` held-out episodes
-   (seeds ``eval_seed`` ...) through ``agents.evaluation`` as ``berry eval`` would, log its
+   (seeds ``eval_seed`` ...) through ``agents.evaluation.evaluator`` as ``berry eval`` would, log its
    damage-free rate and loss to TensorBoard (``tb/``) and ``progress.csv``, and keep the best as
    ``best/model.zip``.
 
 ``closing_head: true`` gives the student a second network, fitted each round to the teacher's
 closing flag by a logistic loss, that sets the opening command to -1 wherever it says the teacher
-would be closing on the target (``agents.closing_head``: closing is a decision the teacher takes
+would be closing on the target (``agents.inference.closing_head``, fitted by ``agents.training.closing_head``: closing is a decision the teacher takes
 once and keeps, which a mean squared error on mixed labels turns into a part-open hold).
 ``student_init: PATH.zip`` starts from a trained student (its input settings must be this
 config's; its own standardisation is kept) with no data, and ``fit_student: false`` keeps its
 weights as they are, so that a run can fit only the head on the states that student visits.
 ``handover: paper`` (default ``none``) is saved with each round's model: loaded, evaluated held
 out and benchmarked, the student then hands over to the paper's alignment and cut once its IR
-sensors see the berry swallowed (``agents.handover``); its DAgger episodes are the network's own.
+sensors see the berry swallowed (``agents.inference.handover``); its DAgger episodes are the network's own.
 
 ``--resume RUN_DIR`` goes on from the last finished round (its data, student and generator state).
 ``continue_from: RUN_DIR`` in a config starts a new run from another run's last finished round in
@@ -59,7 +59,6 @@ import argparse
 import csv
 import json
 import time
-from collections import deque
 from pathlib import Path
 
 import gymnasium as gym
@@ -67,22 +66,15 @@ import numpy as np
 import yaml
 
 import berry_env  # noqa: F401  (registers the ids)
-from agents.closing_head import HEAD_FILE, SHUT_COMMAND, fit_closing_head, new_closing_head, says_closing
-from agents.handover import check_handover
-from agents.train import check_config_keys, with_overrides
+from agents.inference.algorithms import model_config
+from agents.inference.closing_head import HEAD_FILE
+from agents.inference.handover import check_handover
+from agents.inference.history import HistoryPolicy, stacked_space
+from agents.training.closing_head import fit_closing_head, new_closing_head
+from agents.training.config import check_config_keys, with_overrides
+from agents.training.fitting import SpacesOnly, cut_weight_of, fit
 from berry_env.config import load_yaml
-from berry_env.tasks.base import CUT_THRESHOLD
-
-CUT_INDEX = 4
-"""The cut command's index in a Pick action."""
-SERVO_INDEX = 3
-"""The servo command's index in a Pick action (-1: the fingers shut, 1: fully open)."""
-MOTION = slice(0, 3)
-"""The mount's velocity commands in a Pick action."""
-CUT_MARGIN_SCALE = 4.0
-"""[-] the logistic loss's scale on the cut command's margin: ours, a command 0.5 past the
-threshold (0 or 1) costs softplus(-2), 0.13, where the squared error of a motion command 0.5 off
-costs 0.25."""
+from berry_env.tasks.base import MOTION_COMMANDS
 
 DISTILL_KEYS = {"env_id", "env_kwargs", "teacher", "teacher_options", "history", "net_arch", "seed", "eval_seed", "eval_episodes",
                 "rounds", "episodes_per_round", "beta0", "beta_decay", "epochs", "batch_size", "learning_rate",
@@ -188,8 +180,6 @@ def _check_same_inputs(cfg: dict, before: dict, what: str, path) -> None:
 def _check_student_init(cfg: dict, path) -> None:
     """ValueError, naming the file or the setting, unless ``student_init`` is a student model zip of
     ``berry distill`` whose input settings (``CONTINUE_KEYS``) are this config's."""
-    from agents.algorithms import model_config
-
     init = str(cfg["student_init"])
     if not Path(init).is_file():
         raise ValueError(f"{path}: student_init {init!r} is not a file")
@@ -197,49 +187,6 @@ def _check_student_init(cfg: dict, path) -> None:
     if not before.get("history"):
         raise ValueError(f"{path}: student_init {init!r} has no distillation config beside it (no history)")
     _check_same_inputs(cfg, before, f"student in student_init {init!r}", path)
-
-
-def stacked_space(space: gym.spaces.Box, history: int) -> gym.spaces.Box:
-    """The student's input space: ``history`` copies of the env's observation box, flat."""
-    return gym.spaces.Box(np.tile(space.low, history), np.tile(space.high, history), dtype=np.float32)
-
-
-class HistoryPolicy:
-    """A policy on the last ``history`` observations (oldest first, flat; the first observation of
-    an episode repeated until there are enough): SB3's ``predict`` on single observations, the
-    history cleared by ``reset()`` or ``episode_start``.  With a ``closing_head``
-    (``agents.closing_head``) the opening command is -1 wherever the head says closing."""
-
-    def __init__(self, inner, history: int, closing_head=None) -> None:
-        self.inner = inner
-        self.history = int(history)
-        self.closing_head = closing_head
-        self._frames: deque = deque(maxlen=self.history)
-
-    def reset(self, index: int = 0) -> None:
-        self._frames.clear()
-
-    def stack(self, observation) -> np.ndarray:
-        """Take in one observation; the student's input now (float32, flat)."""
-        obs = np.asarray(observation, dtype=np.float32).reshape(-1)
-        if not self._frames:
-            self._frames.extend([obs] * self.history)
-        else:
-            self._frames.append(obs)
-        return np.concatenate(self._frames)
-
-    def act(self, x: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """The action for one student input ``x`` (a stacked history, :meth:`stack`)."""
-        action, _ = self.inner.predict(x, deterministic=deterministic)
-        if self.closing_head is not None and says_closing(self.closing_head, x):
-            action = np.array(action, copy=True)
-            action[SERVO_INDEX] = SHUT_COMMAND
-        return action
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
-            self.reset()
-        return self.act(self.stack(observation), deterministic=deterministic), state
 
 
 def _new_student(cfg: dict, env) -> "PPO":  # noqa: F821
@@ -252,26 +199,12 @@ def _new_student(cfg: dict, env) -> "PPO":  # noqa: F821
     venv = make_vec_env(lambda: SpacesOnly(space, action_space), n_envs=1)
     policy_kwargs = {"net_arch": list(cfg["net_arch"])}
     if cfg.get("standardise", True):
-        from agents.standardise import StandardisingExtractor
+        from agents.inference.standardise import StandardisingExtractor
 
         policy_kwargs["features_extractor_class"] = StandardisingExtractor
     model = PPO("MlpPolicy", venv, seed=cfg["seed"], device="cpu", verbose=0, learning_rate=cfg["learning_rate"],
                 policy_kwargs=policy_kwargs)
     return model
-
-
-class SpacesOnly(gym.Env):
-    """An env with given spaces that is never stepped (SB3 builds a model from an env's spaces)."""
-
-    def __init__(self, observation_space, action_space) -> None:
-        self.observation_space, self.action_space = observation_space, action_space
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        return self.observation_space.sample(), {}
-
-    def step(self, action):
-        return self.observation_space.sample(), 0.0, True, False, {}
 
 
 def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float, rng: np.random.Generator,
@@ -307,7 +240,7 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
                 action = label
                 if teacher_noise > 0.0:
                     action = label.copy()
-                    action[MOTION] = np.clip(action[MOTION] + rng.normal(0.0, teacher_noise, 3), -1.0, 1.0)
+                    action[MOTION_COMMANDS] = np.clip(action[MOTION_COMMANDS] + rng.normal(0.0, teacher_noise, 3), -1.0, 1.0)
             else:
                 action = student.act(x)
             obs, _, terminated, truncated, info = env.step(action)
@@ -319,80 +252,6 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
             bar.update(1)
     return np.array(inputs), np.array(labels), {"episodes": len(seeds), "steps": steps, "success": wins / len(seeds),
                                                 "teacher_closing": np.array(closing, dtype=bool)}
-
-
-def cut_weight_of(labels: np.ndarray, setting) -> float:
-    """The weight of the cut command's error on steps whose label cuts: ``setting``, or for
-    ``"balanced"`` the ratio of steps without a cut to steps with one (1 if there are none)."""
-    cuts = int(np.count_nonzero(labels[:, CUT_INDEX] > CUT_THRESHOLD))
-    if setting != "balanced":
-        return float(setting)
-    return (len(labels) - cuts) / cuts if cuts else 1.0
-
-
-def fit_targets(labels: np.ndarray, close_margin: float = 0.0, where: np.ndarray | None = None) -> np.ndarray:
-    """The values the student's motion and servo commands are fitted to: the labels, with a servo
-    label that shuts the fingers (-1, the action's bound) moved ``close_margin`` past the bound
-    (on the steps where ``where`` is true, if given: the teacher closing on the target).
-    The env clips a command to the bound, so a command past it shuts the fingers as -1 does; fitted
-    on states whose labels mix shut and open, the command then shuts the fingers when enough of
-    them shut, where without the margin it is their mean, which holds the fingers part-open."""
-    targets = np.array(labels, dtype=np.float32, copy=True)
-    if close_margin:
-        shut = targets[:, SERVO_INDEX] <= -1.0
-        if where is not None:
-            shut &= np.asarray(where, dtype=bool)
-        targets[shut, SERVO_INDEX] = -1.0 - close_margin
-    return targets
-
-
-def fit(model, inputs: np.ndarray, labels: np.ndarray, epochs: int, batch_size: int, rng: np.random.Generator,
-        cut_weight: float = 1.0, close_margin: float = 0.0, margin_where: np.ndarray | None = None) -> float:
-    """Fit the student's deterministic action to ``labels``: mean squared error on the motion and
-    servo commands (the servo's shut label moved ``close_margin`` past -1 where ``margin_where``:
-    :func:`fit_targets`), a logistic loss on the cut command's margin over ``CUT_THRESHOLD``
-    (weighted by ``cut_weight`` on steps whose label cuts); the last epoch's mean loss per step."""
-    import torch
-
-    policy = model.policy
-    cuts = labels[:, CUT_INDEX] > CUT_THRESHOLD
-    labels = fit_targets(labels, close_margin, margin_where)
-    sign_all = torch.as_tensor(np.where(cuts, 1.0, -1.0).astype(np.float32))
-    w_all = torch.as_tensor(np.where(cuts, cut_weight, 1.0).astype(np.float32))
-    x_all = torch.as_tensor(inputs, dtype=torch.float32)
-    y_all = torch.as_tensor(labels, dtype=torch.float32)
-
-    def batch_loss(idx):
-        mean = policy.get_distribution(x_all[idx]).distribution.mean
-        motion = ((mean[:, :CUT_INDEX] - y_all[idx, :CUT_INDEX]) ** 2).sum(dim=1)
-        margin = CUT_MARGIN_SCALE * (mean[:, CUT_INDEX] - CUT_THRESHOLD) * sign_all[idx]
-        decision = w_all[idx] * torch.nn.functional.softplus(-margin)
-        return (motion + decision).mean()
-
-    return minimise(policy, len(inputs), batch_loss, epochs, batch_size, rng)
-
-
-def minimise(policy, n: int, batch_loss, epochs: int, batch_size: int, rng: np.random.Generator) -> float:
-    """Adam on ``policy``'s optimizer: ``epochs`` passes over ``n`` steps in a fresh order from ``rng``
-    each, in batches of ``batch_size``, ``batch_loss(idx)`` the mean loss of the steps ``idx`` (a
-    tensor of indices); the last epoch's mean loss per step."""
-    import torch
-
-    policy.set_training_mode(True)
-    loss_value = float("nan")
-    for _ in range(epochs):
-        order = rng.permutation(n)
-        total = 0.0
-        for start in range(0, n, batch_size):
-            idx = torch.as_tensor(order[start:start + batch_size])
-            loss = batch_loss(idx)
-            policy.optimizer.zero_grad()
-            loss.backward()
-            policy.optimizer.step()
-            total += float(loss.detach()) * len(idx)
-        loss_value = total / n
-    policy.set_training_mode(False)
-    return loss_value
 
 
 def save_student(model, cfg: dict, folder: Path, head=None) -> Path:
@@ -416,8 +275,8 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
     from stable_baselines3 import PPO
     from torch.utils.tensorboard import SummaryWriter
 
-    from agents.evaluation import evaluate
-    from agents.registry import make_policy
+    from agents.evaluation.evaluator import evaluate
+    from agents.inference.registry import make_policy
 
     torch.set_num_threads(1)
     torch.manual_seed(cfg["seed"])
@@ -489,7 +348,7 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 data_x, data_y, data_closing = np.array(inputs), np.array(labels), np.array(closing, dtype=bool)
                 if i == 0 and cfg["standardise"] and not cfg.get("student_init"):
                     # the input statistics of the teacher's own episodes, then fixed (a student_init keeps its own)
-                    from agents.standardise import set_statistics
+                    from agents.inference.standardise import set_statistics
 
                     set_statistics(model.policy.features_extractor, data_x)
                 loss = float("nan")
@@ -532,19 +391,27 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
     return out
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="berry distill", description=__doc__.split("\n\n")[0])
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """``berry distill``'s flags, on ``parser``."""
     parser.add_argument("--config", required=True, help="a distillation YAML (configs/distill/*.yaml)")
     parser.add_argument("--resume", default=None, metavar="RUN_DIR", help="go on from this run's last finished round")
     parser.add_argument("--rounds", type=int, default=None, help="override the config's rounds")
     parser.add_argument("--out", default=None, help="override the config's out_dir")
-    parser.add_argument("--no-progress", action="store_true")
-    args = parser.parse_args(argv)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """``berry distill`` with parsed ``args``."""
     cfg = with_overrides(load_config(args.config), rounds=args.rounds, out_dir=args.out)
     out = distill(cfg, resume=args.resume, progress_bar=not args.no_progress)
     print(f"student: {out / 'model.zip'} (best on the held-out episodes: {out / 'best' / 'model.zip'})")
     return 0
 
 
-__all__ = ["HistoryPolicy", "SpacesOnly", "collect", "distill", "fit", "fit_targets", "load_config", "main", "minimise",
-           "save_student", "stacked_space"]
+def main(argv=None) -> int:
+    parser = add_arguments(argparse.ArgumentParser(prog="berry distill", description=__doc__.split("\n\n")[0]))
+    return run_command(parser.parse_args(argv))
+
+
+__all__ = ["DISTILL_KEYS", "add_arguments", "collect", "distill", "load_config", "main", "run_command", "save_student"]

@@ -1,14 +1,14 @@
 """rl-zoo3's ``train`` script with the hyperparameters of a ``berry train`` config and berry_env's
 polling ``SubprocVecEnv`` workers.
 
-``python -m agents.zoo_train ARGS`` takes ``python -m rl_zoo3.train``'s arguments and runs it, with
+``python -m agents.training.zoo ARGS`` takes ``python -m rl_zoo3.train``'s arguments and runs it, with
 two more options:
 
 * ``--train-config configs/train/<name>.yaml``: rl-zoo3 trains with that config's hyperparameters
   (the config ``berry train`` reads: one file holds them for both).  :func:`zoo_hyperparams` turns
   it into rl-zoo3's hyperparameters (``n_timesteps``, ``n_envs``, ``policy``, ``policy_kwargs`` as
   a string, the algorithm's own keyword arguments, ``env_kwargs``, the residual policy's
-  ``agents.residual.ResidualWrapper`` as ``env_wrapper``, ``monitor_kwargs`` that log
+  ``agents.inference.residual.ResidualWrapper`` as ``env_wrapper``, ``monitor_kwargs`` that log
   ``is_success``), written to a temporary hyperparameters file that is passed to rl-zoo3 as
   ``-conf`` (rl-zoo3 saves them with the run, in ``<run>/<env>/config.yml``).  ``--algo`` and
   ``--env`` default to the config's ``algo`` (its rl-zoo3 name: ``ppo_lstm`` for ``recurrentppo``)
@@ -23,7 +23,7 @@ two more options:
   and stop, for ``python -m rl_zoo3.train -conf FILE`` or to read what rl-zoo3 would get.
 
 With ``--vec-env subproc`` its training and evaluation envs (and, with ``--optimize``, every
-Optuna trial's) run in ``agents.vec_env.PollingSubprocVecEnv`` instead of SB3's stock
+Optuna trial's) run in ``agents.training.vec_env.PollingSubprocVecEnv`` instead of SB3's stock
 ``SubprocVecEnv``: the same episodes, a worker that cannot build its env (a misspelt
 ``--env-kwargs`` key, say) names its error instead of ending in SB3's bare
 ``ConnectionResetError``, and workers that poll their pipe for 2 ms before they sleep on it
@@ -41,7 +41,7 @@ from pathlib import Path
 
 import yaml
 
-RESIDUAL_WRAPPER = "agents.residual.ResidualWrapper"
+RESIDUAL_WRAPPER = "agents.inference.residual.ResidualWrapper"
 BERRY_TRAIN_ONLY_KEYS = ("history", "init_from", "init_log_std", "value_warmup_steps")
 """The ``berry train`` config keys rl-zoo3 has no equivalent of (a distilled student's weights,
 input history and initial noise; the policy held fixed while the value network warms up)."""
@@ -64,7 +64,7 @@ def _python_dict(kwargs: dict) -> str:
 
 def zoo_hyperparams(cfg: dict) -> dict:
     """rl-zoo3's hyperparameters for one env (an entry of its hyperparameters file) that train as the
-    ``berry train`` config ``cfg`` (as :func:`agents.train.load_config` returns it) does."""
+    ``berry train`` config ``cfg`` (as :func:`agents.training.train.load_config` returns it) does."""
     berry_only = sorted(k for k in BERRY_TRAIN_ONLY_KEYS if cfg.get(k) is not None)
     if berry_only:
         raise ValueError(f"{berry_only}: rl-zoo3 has no equivalent of these berry train keys (a distilled "
@@ -96,7 +96,7 @@ def write_zoo_conf(cfg: dict, path: str | Path, env_id: str | None = None, sourc
     ``path``: its :func:`zoo_hyperparams` under ``env_id`` (default: the config's ``env_id``)."""
     path = Path(path)
     doc = {env_id or cfg["env_id"]: zoo_hyperparams(cfg)}
-    header = f"# rl-zoo3 hyperparameters made by agents.zoo_train from {source or 'a berry train config'}\n"
+    header = f"# rl-zoo3 hyperparameters made by agents.training.zoo from {source or 'a berry train config'}\n"
     path.write_text(header + yaml.safe_dump(doc, sort_keys=False))
     return path
 
@@ -131,7 +131,7 @@ def configure(argv: list[str]) -> type | None:
     if not wants_subproc(argv):
         ExperimentManager.default_vec_env_cls = None
         return None
-    from agents.vec_env import PollingSubprocVecEnv
+    from agents.training.vec_env import PollingSubprocVecEnv
 
     ExperimentManager.default_vec_env_cls = PollingSubprocVecEnv
     return PollingSubprocVecEnv
@@ -142,8 +142,8 @@ def zoo_argv(argv: list[str], train_config: str | Path, conf_path: str | Path) -
     ``conf_path`` and returns ``argv`` with ``-conf conf_path``, and ``--algo`` and ``--env`` from
     the config where ``argv`` has none.  ValueError if ``argv`` has its own ``-conf`` or another
     algorithm."""
-    from agents.algorithms import algorithm_entry
-    from agents.train import load_config
+    from agents.inference.algorithms import algorithm_entry
+    from agents.training.train import load_config
 
     cfg = load_config(train_config)
     if _option(argv, "-conf", "--conf-file") is not None:
@@ -165,14 +165,14 @@ def main(argv: list[str] | None = None) -> None:
     ours.add_argument("--write-conf", default=None)
     args, argv = ours.parse_known_args(argv)
     if args.write_conf is not None and args.train_config is None:
-        raise SystemExit("agents.zoo_train: --write-conf needs --train-config")
+        raise SystemExit("agents.training.zoo: --write-conf needs --train-config")
     with tempfile.TemporaryDirectory(prefix="berry-zoo-") as tmp:
         if args.train_config is not None:
             conf = args.write_conf or str(Path(tmp) / "hyperparams.yml")
             try:
                 argv = zoo_argv(argv, args.train_config, conf)
             except ValueError as exc:
-                raise SystemExit(f"agents.zoo_train: error: {exc}") from None
+                raise SystemExit(f"agents.training.zoo: error: {exc}") from None
             if args.write_conf is not None:
                 print(f"wrote rl-zoo3 hyperparameters of {args.train_config} to {conf}")
                 return

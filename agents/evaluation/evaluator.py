@@ -1,0 +1,123 @@
+"""One evaluator for every policy: the paper's controller, random actions, the privileged
+oracle, or a trained stable-baselines3 model, all through SB3's ``predict`` interface; a
+policy is named as ``agents.inference.registry`` names it, and resolved once (``resolve_policy``).
+
+Episode k of an evaluation runs with ``reset(seed=seed + k)`` and a policy reset
+for that episode (a random policy's action space is seeded with the same seed),
+so episodes are independent and the results with W worker processes are the
+same as with one.
+
+Metrics (Pick envs; each episode picks one target):
+
+* ``success_rate``: the target cut and in the container and no other berry cut or
+  swallowed, damage allowed (the paper's "success counting damaged berries",
+  Table III), with ``success_ci95``, its 95 % Wilson interval;
+* ``damage_free_success_rate``: the same and nothing damaged (``info["is_success"]``);
+* ``damage_rate``, ``wrong_berry_rate``: episodes with a damaged berry / with another
+  berry cut or swallowed;
+* ``stem_length_mm``: {mean, std} over the episodes whose target was cut;
+* ``time_per_berry_s``: {mean, std} of simulated time per picked berry (an episode's
+  sim time for a successful Pick episode; Harvest: picking time per berry).
+
+Two runs on the same seeds are compared episode by episode with ``paired_comparison``
+(``berry bench`` compares every policy with the controller so).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+
+import numpy as np
+
+from agents.evaluation.episodes import EvaluationJob, run_chunk, split_seeds
+from agents.evaluation.stats import wilson_interval
+from agents.inference.registry import PolicySpec, resolve_policy
+
+
+def summarise(records: list[dict], env_id: str, policy: str, seed: int) -> dict:
+    """The metrics of the module docstring over ``records`` (episode records, in seed order), with
+    the records themselves as ``episodes_detail``."""
+    n = len(records)
+    wins = sum(r["success"] for r in records)
+    stems = [r["stem_length_mm"] for r in records if r["stem_length_mm"] is not None]
+    times = [r["time_per_berry_s"] for r in records if r["success"] and r["time_per_berry_s"] is not None]
+
+    def stats(values):
+        return {"mean": float(np.mean(values)), "std": float(np.std(values))} if values else {"mean": None, "std": None}
+
+    return {
+        "env_id": env_id,
+        "policy": policy,
+        "episodes": n,
+        "seed": seed,
+        "success_rate": wins / n if n else 0.0,
+        "success_ci95": wilson_interval(wins, n),
+        "damage_free_success_rate": sum(r["damage_free_success"] for r in records) / n if n else 0.0,
+        "damage_free_success_ci95": wilson_interval(sum(r["damage_free_success"] for r in records), n),
+        "damage_rate": sum(r["damaged"] for r in records) / n if n else 0.0,
+        "wrong_berry_rate": sum(r["wrong"] for r in records) / n if n else 0.0,
+        "stem_length_mm": stats(stems),
+        "time_per_berry_s": stats(times),
+        "episodes_detail": records,
+    }
+
+
+def evaluate(policy: str | PolicySpec, env_id: str, episodes: int, seed: int = 0, workers: int = 1,
+             env_kwargs: dict | None = None, progress: bool = False, controller_overrides: dict | None = None,
+             ray: str | None = None, policy_options: dict | None = None) -> dict:
+    """Run ``policy`` (a name, resolved here once with ``controller_overrides`` and
+    ``policy_options``, or a :class:`PolicySpec` already resolved) for ``episodes`` episodes
+    (seeds seed .. seed + episodes - 1) and summarise: in this process (``workers=1``), in
+    ``workers`` worker processes, or, with ``ray`` (a Ray address, ``"auto"`` or ``"local"``:
+    ``agents.evaluation.ray_tasks``), as Ray tasks over a cluster's CPUs.  The env is made with
+    the kwargs the policy needs, then ``env_kwargs``.  The records are the same every way."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if isinstance(policy, PolicySpec):
+        if controller_overrides or policy_options:
+            raise ValueError("evaluate: options go to resolve_policy with the name, not beside a resolved spec")
+        spec = policy
+    else:
+        spec = resolve_policy(policy, {"controller_overrides": controller_overrides or None, **(policy_options or {})})
+    env_kwargs = {**spec.env_kwargs, **(env_kwargs or {})}  # what the policy needs, then the caller's
+    seeds = list(range(seed, seed + episodes))
+    bar = _progress(episodes, f"{spec.name} on {env_id}") if progress else None
+    records: list[dict] = []
+    try:
+        if ray is not None:
+            from agents.evaluation import ray_tasks
+
+            def make_jobs(cpus: int) -> list[EvaluationJob]:
+                chunks = split_seeds(seeds, ray_tasks.chunk_count(len(seeds), cpus))
+                return [EvaluationJob(spec, env_id, chunk, env_kwargs) for chunk in chunks]
+
+            records, _ = ray_tasks.run_on_ray(make_jobs, ray, on_done=(lambda r: bar.update(len(r))) if bar else None)
+        elif workers == 1:
+            records = run_chunk(EvaluationJob(spec, env_id, seeds, env_kwargs), on_episode=bar.update if bar else None)
+        else:
+            jobs = [EvaluationJob(spec, env_id, chunk, env_kwargs) for chunk in split_seeds(seeds, min(len(seeds), workers * 4))]
+            ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+            with ctx.Pool(workers) as pool:
+                for chunk in pool.imap(run_chunk, jobs):
+                    records.extend(chunk)
+                    if bar:
+                        bar.update(len(chunk))
+    finally:
+        if bar:
+            bar.close()
+    records.sort(key=lambda r: r["seed"])
+    return summarise(records, env_id, spec.name, seed)
+
+
+def _progress(total: int, description: str):
+    try:
+        from tqdm import tqdm
+
+        return tqdm(total=total, unit="episode", leave=False, desc=description)
+    except ImportError:  # pragma: no cover - tqdm is in the train extra
+        return None
+
+
+__all__ = ["evaluate", "summarise"]

@@ -1,0 +1,89 @@
+"""The scripted policies that are always there by name: the paper's controller (``baseline``; on
+``Harvest-v0`` the Harvest controller), the controller on the platform camera's stream
+(``baseline-camera``), uniform random actions (``random``) and the privileged oracle (``oracle``).
+Each is a factory ``factory(env, **options)`` that ``agents.inference.registry`` names."""
+
+from __future__ import annotations
+
+
+class RandomPolicy:
+    """Uniform random actions from the env's action space, seeded per episode."""
+
+    def __init__(self, env) -> None:
+        self.env = env
+
+    def seed(self, seed: int) -> None:
+        self.env.action_space.seed(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self.env.action_space.sample(), state
+
+
+class HarvestBaseline:
+    """The Harvest controller, rebuilt each episode with that episode's container capacity."""
+
+    def __init__(self, inner, controller_overrides: dict | None = None) -> None:
+        self.inner = inner
+        self.overrides = controller_overrides or {}
+        self.ctl = None
+
+    def reset(self, index: int = 0) -> None:
+        self.ctl = None
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        from baselines import ControllerConfig
+        from baselines.harvest_controller import HarvestController
+
+        if self.ctl is None:
+            w = self.inner.world
+            self.ctl = HarvestController(ControllerConfig.load(**self.overrides), geometry=self.inner.geometry,
+                                         ir_spec=self.inner.ir_spec,
+                                         calibration=self.inner.ir_sensors.calibration, capacity=w.scene.container_capacity)
+        return self.ctl.predict(observation, state, None, deterministic)
+
+
+def baseline_policy(env, controller_overrides: dict | None = None):
+    """The paper's controller for ``env``, with its IR calibration; the Harvest controller
+    (:class:`HarvestBaseline`) for an env with 7 actions (``Harvest-v0``)."""
+    inner = env.unwrapped
+    if env.action_space.shape == (7,):  # Harvest-v0
+        return HarvestBaseline(inner, controller_overrides)
+    from baselines import ControllerConfig, PaperController
+
+    return PaperController(ControllerConfig.load(**(controller_overrides or {})), geometry=inner.geometry,
+                           ir_spec=inner.ir_spec, calibration=inner.ir_sensors.calibration)
+
+
+def camera_baseline_policy(env, controller_overrides: dict | None = None):
+    """The paper's controller re-targeting its approach on the camera stream, for a Pick env with
+    ``obs_mode="camera"``."""
+    from baselines import ControllerConfig, PaperController
+
+    inner = env.unwrapped
+    if getattr(inner, "obs_mode", None) != "camera":
+        raise ValueError(f"policy 'baseline-camera' needs a Pick env with obs_mode='camera', got "
+                         f"obs_mode={getattr(inner, 'obs_mode', None)!r}")
+    return PaperController(ControllerConfig.load(**(controller_overrides or {})), geometry=inner.geometry,
+                           ir_spec=inner.ir_spec, calibration=inner.ir_sensors.calibration, camera_stream=True)
+
+
+camera_baseline_policy.env_kwargs = {"obs_mode": "camera"}
+
+
+def oracle_policy(env, stem_length: float | None = None, margin: float | None = None,
+                  hold_tolerance: float | None = None, cut_tolerance: float | None = None,
+                  realign_before_cut: bool | None = None, approach_on_first_look: bool | None = None,
+                  target_from: str | None = None):
+    """The privileged scripted reference, ``baselines.oracle.OraclePolicy``; options (SI units)
+    given as None keep its defaults."""
+    from baselines.oracle import OraclePolicy
+
+    options = {k: v for k, v in (("stem_length", stem_length), ("margin", margin),
+                                 ("hold_tolerance", hold_tolerance), ("cut_tolerance", cut_tolerance),
+                                 ("realign_before_cut", realign_before_cut),
+                                 ("approach_on_first_look", approach_on_first_look), ("target_from", target_from))
+               if v is not None}
+    return OraclePolicy(env, **options)
+
+
+__all__ = ["HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy", "oracle_policy"]
