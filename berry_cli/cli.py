@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from agents.arguments import positive_int
+
 
 def _demo(args: argparse.Namespace) -> int:
     """The device's models end to end (``berry_env.demo``), then a few episodes of every Pick env."""
@@ -162,11 +164,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the gripper's models end to end on built-in defaults")
     demo.add_argument("--seed", type=int, default=0, help="seed of the demo's random generator (default 0)")
-    demo.add_argument("--berries", type=int, default=6, help="berries to localise (default 6)")
-    demo.add_argument("--episodes-per-env", type=int, default=10, help="episodes per env and policy (default 10)")
+    demo.add_argument("--berries", type=positive_int, default=6, help="berries to localise (default 6)")
+    demo.add_argument("--episodes-per-env", type=positive_int, default=10, help="episodes per env and policy (default 10)")
     demo.set_defaults(func=_demo)
     episodes = sub.add_parser("episodes", help="run Pick episodes with the oracle and a random policy")
-    episodes.add_argument("--episodes", type=int, default=10)
+    episodes.add_argument("--episodes", type=positive_int, default=10)
     episodes.add_argument("--seed", type=int, default=0)
     episodes.set_defaults(func=_episodes)
     rec = sub.add_parser("record", help="save one episode as a GIF or MP4")
@@ -174,7 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--policy", default="oracle",
                      help="oracle (privileged scripted reference), baseline, random, or an SB3 zip")
     rec.add_argument("--seed", type=int, default=0)
-    rec.add_argument("--max-steps", type=int, default=300)
+    rec.add_argument("--max-steps", type=positive_int, default=300)
     rec.add_argument("--out", default="episode.gif")
     rec.set_defaults(func=_record)
     ev = sub.add_parser("eval", help="evaluate a policy (baseline, random, oracle or an SB3 zip) over seeded episodes")
@@ -182,9 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="baseline | baseline-camera | random | oracle | PATH to an SB3 model zip | an RLlib checkpoint "
                          "folder | module:factory")
     ev.add_argument("--env", default="berry_env/PickDense-v0")
-    ev.add_argument("--episodes", type=int, default=50)
+    ev.add_argument("--episodes", type=positive_int, default=50)
     ev.add_argument("--seed", type=int, default=0, help="episode k runs with seed SEED + k")
-    ev.add_argument("--workers", type=int, default=1, help="worker processes (same results as 1)")
+    ev.add_argument("--workers", type=positive_int, default=1, help="worker processes (same results as 1)")
     add_ray_argument(ev)
     ev.add_argument("--json", default=None, help="write the metrics (and every episode) to this JSON file")
     ev.add_argument("--env-kwargs", type=_json_object, default=None,
@@ -203,9 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     distill.add_arguments(di).set_defaults(func=distill.run_command)
     pap = sub.add_parser("paper", help="reproduce the paper's experiments: report.md, PNG figures, paper.json")
     pap.add_argument("--out", default="results/paper")
-    pap.add_argument("--episodes", type=int, default=50, help="episodes per statistical experiment")
+    pap.add_argument("--episodes", type=positive_int, default=50, help="episodes per statistical experiment")
     pap.add_argument("--seed", type=int, default=0)
-    pap.add_argument("--workers", type=int, default=2)
+    pap.add_argument("--workers", type=positive_int, default=2)
     pap.set_defaults(func=_paper)
     return parser
 

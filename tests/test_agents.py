@@ -33,6 +33,7 @@ def _smoke_config(tmp_path, **extra):
     return path
 
 
+@pytest.mark.slow
 def test_training_smoke_saves_loads_evaluates_and_resumes(tmp_path):
     from agents.training.train import load_config, train
 
@@ -99,6 +100,26 @@ def test_fine_tuning_starts_from_the_student_and_keeps_its_actor_through_the_war
         load_config(_smoke_config(tmp_path, algo="sac", init_from="x.zip"))
 
 
+def test_the_smallest_training_run_saves_evaluates_and_resumes(tmp_path):
+    """The smallest case of the training smoke above: one env in the main process, 128 steps."""
+    from stable_baselines3 import PPO
+
+    from agents.training.train import load_config, train
+
+    cfg = load_config(_smoke_config(tmp_path, n_envs=1, vec_env="dummy", total_timesteps=128, eval_freq=64,
+                                    eval_episodes=1, checkpoint_freq=64,
+                                    hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1}))
+    run = train(cfg, progress_bar=False)
+    for name in ("model.zip", "config.yaml", "best/best_model.zip", "eval/evaluations.npz"):
+        assert (run / name).is_file(), name
+    assert evaluate(str(run / "model.zip"), "berry_env/PickIsolated-v0", 1, seed=7)["episodes"] == 1
+    ckpt = sorted((run / "checkpoints").glob("model_*_steps.zip"))[-1]
+    resumed = train(dict(cfg, out_dir=str(tmp_path / "resumed"), total_timesteps=64), resume=str(ckpt),
+                    progress_bar=False)
+    assert PPO.load(resumed / "model.zip").num_timesteps >= PPO.load(ckpt).num_timesteps + 64
+
+
+@pytest.mark.slow
 def test_off_policy_training_smoke_with_the_tqc_config(tmp_path):
     """The TQC config (sb3-contrib) trains, saves, loads as TQC and evaluates (cut down: a few hundred
     steps on PickIsolated-v0)."""
@@ -453,6 +474,7 @@ def test_zoo_train_refuses_a_second_source_of_hyperparameters(tmp_path):
         zoo_argv([], bad, conf)
 
 
+@pytest.mark.slow
 def test_rl_zoo3_trains_from_the_ppo_train_config(tmp_path):
     """``configs/train/ppo_dense.yaml`` (plain PPO) trains under rl-zoo3 (cut down, on PickIsolated-v0)."""
     cmd = _zoo_cmd("ppo_dense.yaml", "--env", "berry_env/PickIsolated-v0", "-n", "512", "--log-folder",
@@ -461,6 +483,7 @@ def test_rl_zoo3_trains_from_the_ppo_train_config(tmp_path):
     assert list(tmp_path.glob("ppo/*/*.zip"))
 
 
+@pytest.mark.slow
 def test_rl_zoo3_trains_the_tqc_residual_config(tmp_path):
     """``configs/train/tqc_dense_residual.yaml`` (TQC, the env in ResidualWrapper) trains under rl-zoo3
     (cut down, on PickIsolated-v0)."""
@@ -475,6 +498,7 @@ def test_rl_zoo3_trains_the_tqc_residual_config(tmp_path):
     assert model.action_space.shape == (3,)  # the residual's corrections, not the env's 5 actions
 
 
+@pytest.mark.slow
 def test_zoo_train_runs_rl_zoo3_with_polling_workers(tmp_path):
     """``python -m agents.training.zoo`` is rl-zoo3's script; with ``--vec-env subproc`` its envs run in
     PollingSubprocVecEnv (rl-zoo3's ``default_vec_env_cls`` hook), and a short run trains and saves."""
@@ -561,6 +585,7 @@ def test_make_policy_rejects_unknown():
         make_policy("nope", env)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, picks", [("ppo_dense_residual", 4), ("tqc_dense_residual", 4),
                                          ("ppo_dense_privileged", 8), ("student_dense_cameras", 8)])
 def test_shipped_dense_policy_on_fixed_seeds(name, picks):
@@ -579,6 +604,7 @@ def test_shipped_dense_policy_on_fixed_seeds(name, picks):
         assert sum(e["damage_free_success"] for e in alone["episodes_detail"]) == 7
 
 
+@pytest.mark.slow
 def test_shipped_backoff_residual_on_fixed_seeds_is_the_oracle_but_where_it_backs_off():
     """``ppo_dense_privileged_backoff`` (PPO correcting the oracle from its first back-off), on 40
     fixed held-out PickDense seeds (2,100,000+), picks exactly 32 without damage, as measured on the

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -17,6 +19,7 @@ def _run(script: str, *args: str, tmp_path: Path) -> tuple[str, dict]:
     return proc.stdout, json.loads(out.read_text())
 
 
+@pytest.mark.slow
 def test_env_speed_measures_every_id_in_rounds(tmp_path):
     import berry_env
 
@@ -39,6 +42,7 @@ def test_env_speed_measures_every_id_in_rounds(tmp_path):
     assert "berry stability" in text
 
 
+@pytest.mark.slow
 def test_vec_scaling_measures_the_vector_envs_and_the_machine(tmp_path):
     text, figures = _run("vec_scaling.py", "--env", "berry_env/PickIsolated-v0", "--steps", "40", "--warmup", "5",
                          "--repeats", "1", tmp_path=tmp_path)
@@ -52,6 +56,7 @@ def test_vec_scaling_measures_the_vector_envs_and_the_machine(tmp_path):
     assert "independent processes" in text and "after sleeping" in text
 
 
+@pytest.mark.slow
 def test_outcome_noise_runs_the_controller_plain_through_the_residual_path_and_with_noise(tmp_path):
     text, figures = _run("outcome_noise.py", "--episodes", "3", "--noise-seeds", "1", "--sigma", "0.5",
                          "--measure-episodes", "1", "--workers", "2", tmp_path=tmp_path)
@@ -69,6 +74,7 @@ def test_outcome_noise_runs_the_controller_plain_through_the_residual_path_and_w
     assert "| run | damage-free | vs the controller, paired |" in text
 
 
+@pytest.mark.slow
 def test_outcome_noise_runs_the_oracle_as_the_base(tmp_path):
     text, figures = _run("outcome_noise.py", "--base", "oracle", "--scale", "0.2", "--episodes", "2",
                          "--noise-seeds", "1", "--sigma", "0.5", "--measure", "--workers", "2", tmp_path=tmp_path)
@@ -79,6 +85,7 @@ def test_outcome_noise_runs_the_oracle_as_the_base(tmp_path):
     assert "| run | damage-free | vs the oracle, paired |" in text and "--base oracle --scale 0.2" in text
 
 
+@pytest.mark.slow
 def test_oracle_failures_classifies_the_oracles_misses_and_pairs_its_variants(tmp_path):
     import gymnasium as gym
 
@@ -111,6 +118,7 @@ def test_oracle_failures_classifies_the_oracles_misses_and_pairs_its_variants(tm
     assert "| miss | episodes | back-offs started, median |" in text and "| late-opening |" in text
 
 
+@pytest.mark.slow
 def test_student_failures_plays_the_students_episodes_and_lets_the_teacher_take_over(tmp_path):
     """The shipped camera student's network alone (``--handover none``) on two PickIsolated bench
     seeds: 2,000,053, which it misses at the time limit with the teacher closing and the fingers
@@ -180,3 +188,20 @@ def test_reset_parts_times_every_stage_of_a_reset(tmp_path):
         assert all(parts[p] > 0 for p in parts if p not in ("Bullet: leaves placed", "the rest"))
         assert parts["the rest"] > 0
     assert "| **reset** |" in text and "| of which Bullet's stages |" in text
+
+
+SCRIPTS = sorted(p.stem for p in (ROOT / "benchmarks").glob("*.py"))
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_every_benchmark_imports_and_answers_help(script, monkeypatch, capsys):
+    """The smallest case of each benchmark script: imported as its command line imports it (its
+    folder on the path) and asked for ``--help``."""
+    import importlib
+
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    monkeypatch.setattr(sys, "argv", [f"{script}.py", "--help"])
+    module = importlib.import_module(script)
+    with pytest.raises(SystemExit) as done:
+        module.main()
+    assert done.value.code == 0 and "usage:" in capsys.readouterr().out

@@ -20,9 +20,9 @@ import pytest
 from berry_env.portable_math import CPU_DEPENDENT_NUMPY
 
 ROOT = Path(__file__).resolve().parents[1]
-EPISODE_CODE = [ROOT / "berry_env", ROOT / "baselines", ROOT / "agents" / "residual.py",
-                ROOT / "agents" / "portable_policy.py", ROOT / "agents" / "closing_head.py",
-                ROOT / "agents" / "handover.py"]
+INFERENCE = ROOT / "agents" / "inference"
+EPISODE_CODE = [ROOT / "berry_env", ROOT / "baselines", INFERENCE / "residual.py", INFERENCE / "portable.py",
+                INFERENCE / "closing_head.py", INFERENCE / "handover.py", INFERENCE / "history.py"]
 """What an episode of the env, the controllers and the oracle runs, and what a shipped policy's
 action is computed with (the residual combination, the portable network evaluation, the closing
 head and the hand-over to the paper's alignment)."""
@@ -33,6 +33,7 @@ CPU_DEPENDENT = {*CPU_DEPENDENT_NUMPY, "linalg"}
 
 def _sources():
     for root in EPISODE_CODE:
+        assert root.exists(), root
         yield from ([root] if root.is_file() else sorted(root.rglob("*.py")))
 
 
@@ -131,6 +132,14 @@ def variant_results():
     return cv, cv.run_variants(chosen, workers=2)[0]
 
 
+@pytest.fixture(scope="module")
+def native_results():
+    """The golden cases' results on this machine as it is (the ``native`` variant alone)."""
+    cv = _load_cpu_variants()
+    return cv, cv.run_variants({"native": cv.variants()["native"]}, workers=1)[0]
+
+
+@pytest.mark.slow
 def test_every_variant_gives_the_same_episodes(variant_results):
     cv, results = variant_results
     assert {"native", "perturbed-math"} <= set(results)
@@ -139,8 +148,8 @@ def test_every_variant_gives_the_same_episodes(variant_results):
     assert not problems, "episodes depend on the CPU's SIMD code:\n" + "\n".join(problems)
 
 
-def test_episodes_match_the_committed_golden_hashes(variant_results):
-    cv, results = variant_results
+def test_episodes_match_the_committed_golden_hashes(native_results):
+    cv, results = native_results
     golden = json.loads(cv.GOLDEN.read_text())
     problems = cv.compare({"native": results["native"]}, golden["cases"])
     assert not problems, (

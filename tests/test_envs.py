@@ -199,9 +199,7 @@ def test_pickles_by_rebuilding(make_env):
         clone.close()
 
 
-def test_ten_thousand_random_steps_stay_finite_and_in_the_world(env_id, make_env):
-    # Harvest: 2000 steps (a random action empties the container, a 4 s trip, one step in four)
-    steps = 2_000 if env_id == berry_env.HARVEST_ENV_ID else 10_000
+def _random_steps_stay_finite_and_in_the_world(env_id, make_env, steps: int) -> None:
     env = make_env(env_id)
     env.reset(seed=123)
     env.action_space.seed(123)
@@ -213,3 +211,14 @@ def test_ten_thousand_random_steps_stay_finite_and_in_the_world(env_id, make_env
             assert world.bodies_inside_world(), f"a body left the world at step {i}"
         if term or trunc:
             env.reset()
+
+
+@pytest.mark.slow
+def test_ten_thousand_random_steps_stay_finite_and_in_the_world(env_id, make_env):
+    # Harvest: 2000 steps (a random action empties the container, a 4 s trip, one step in four)
+    _random_steps_stay_finite_and_in_the_world(env_id, make_env, 2_000 if env_id == berry_env.HARVEST_ENV_ID else 10_000)
+
+
+def test_random_steps_stay_finite_and_in_the_world(env_id, make_env):
+    """The smallest case of the ten thousand steps: 300 steps, an episode's time limit."""
+    _random_steps_stay_finite_and_in_the_world(env_id, make_env, 300)

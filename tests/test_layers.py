@@ -83,29 +83,29 @@ def test_the_packages_exist():
     assert len(_python_files()) > 20
 
 
-def test_no_package_imports_a_package_above_it():
+def _upward_imports(layer_of, layers: tuple[str, ...]) -> list[str]:
+    """Every import, as 'file:line: ...', of a module into a layer of ``layers`` above its own
+    (``layer_of(module)``: its index, None outside them)."""
     problems = []
     for path in _python_files():
-        own = _layer_of(_module_name(path))
+        own = layer_of(_module_name(path))
+        if own is None:
+            continue
         for line, target, _names, text in _imports(path):
-            layer = _layer_of(target)
+            layer = layer_of(target)
             if layer is not None and layer > own:
-                problems.append(f"{path.relative_to(ROOT)}:{line}: {LAYERS[own]} imports {LAYERS[layer]} "
+                problems.append(f"{path.relative_to(ROOT)}:{line}: {layers[own]} imports {layers[layer]} "
                                 f"(above it): {text}")
+    return problems
+
+
+def test_no_package_imports_a_package_above_it():
+    problems = _upward_imports(_layer_of, LAYERS)
     assert not problems, "imports that point up the layers " + " < ".join(LAYERS) + ":\n" + "\n".join(problems)
 
 
 def test_inside_agents_inference_evaluation_and_training_import_downwards_only():
-    problems = []
-    for path in _python_files():
-        own = _agent_layer_of(_module_name(path))
-        if own is None:
-            continue
-        for line, target, _names, text in _imports(path):
-            layer = _agent_layer_of(target)
-            if layer is not None and layer > own:
-                problems.append(f"{path.relative_to(ROOT)}:{line}: {AGENT_LAYERS[own]} imports {AGENT_LAYERS[layer]} "
-                                f"(above it): {text}")
+    problems = _upward_imports(_agent_layer_of, AGENT_LAYERS)
     assert not problems, "imports that point up the layers " + " < ".join(AGENT_LAYERS) + ":\n" + "\n".join(problems)
 
 

@@ -650,6 +650,7 @@ def scenario_result(name: str) -> Result:
 
 
 # ---------------------------------------------------------------------------- tests
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_stays_finite_in_the_world_and_the_counts_add_up(scenario):
     result = scenario_result(scenario)
@@ -666,6 +667,7 @@ def _result_unless_broken(scenario: str) -> Result:
         pytest.skip("the scenario broke an invariant: see test_stays_finite_in_the_world_and_the_counts_add_up")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_holds_the_speed_and_penetration_bounds(scenario):
     """Every bound holds for every berry whose peduncle holds (see the next test for the others)."""
@@ -673,6 +675,7 @@ def test_holds_the_speed_and_penetration_bounds(scenario):
     assert not result.violations, "\n".join([result.summary(), *result.violations])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_every_bound_holds_with_a_margin(scenario):
     """Each worst value of the scenario over ``SEEDS`` is at most ``MARGIN_SHARE`` of its bound."""
@@ -683,6 +686,7 @@ def test_every_bound_holds_with_a_margin(scenario):
                       + ", ".join(f"{k} at {v:.0%} ({result.where.get(k)})" for k, v in over.items()))
 
 
+@pytest.mark.slow
 def test_peduncles_hold_or_tear_and_a_torn_berry_is_damaged():
     """The probe asserts at every period that no hanging berry's peduncle is pulled beyond the
     tear stretch and that every torn berry is damaged; here: the gentle scenarios (random jitter that
@@ -724,3 +728,12 @@ def _report() -> None:
 
 if __name__ == "__main__":
     sys.exit(_report())
+
+
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
+def test_each_scenario_on_its_first_seed_keeps_every_bound(scenario):
+    """The smallest case of the fuzz: each scenario on ``SEEDS[0]`` alone, its invariants checked
+    while it runs and every bound held after."""
+    result = SCENARIOS[scenario](seeds=SEEDS[:1])
+    assert result.env_steps > 0 and result.periods >= result.env_steps
+    assert not result.violations, "\n".join([result.summary(), *result.violations])

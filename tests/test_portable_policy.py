@@ -88,6 +88,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_portable_actions_are_the_same_bits_under_every_kernel_choice(tmp_path):
     """Separate processes with the settings of ``VARIANTS`` give the golden hashes."""
     for name in SHIPPED:

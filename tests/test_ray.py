@@ -75,6 +75,7 @@ def test_ray_tasks_give_the_records_of_one_process(reference, no_ray):
     assert not ray.is_initialized()  # the instance started here is shut down again
 
 
+@pytest.mark.slow
 def test_a_killed_worker_is_run_again_and_no_episode_is_lost_or_counted_twice(reference, tmp_path, monkeypatch,
                                                                              no_ray):
     (tmp_path / "ray_killer.py").write_text(KILLER)
@@ -97,6 +98,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_a_head_and_a_worker_node_give_the_records_of_one_process(reference, tmp_path, no_ray):
     """A Ray head and a second node, each started as its own ``ray start`` process on 127.0.0.1 with
     one CPU: the chunks run on both nodes, and the records are those of one process."""
@@ -126,6 +128,7 @@ def test_a_head_and_a_worker_node_give_the_records_of_one_process(reference, tmp
         subprocess.run([ray_cli, "stop", "--force"], capture_output=True, env=env, timeout=180)
 
 
+@pytest.mark.slow
 def test_the_scaling_benchmark_runs_and_checks_its_records(tmp_path, no_ray):
     out = tmp_path / "ray.json"
     root = Path(__file__).resolve().parents[1]

@@ -202,3 +202,22 @@ def test_a_module_attribute_policy_is_evaluated_in_worker_processes_too(tmp_path
     for bad, match in (("lab_policies:Fall", "has no attribute 'Fall'"), ("no_such_module_x:Rise", "does not import")):
         with pytest.raises(ValueError, match=match):
             make_policy(bad, gym.make("berry_env/PickIsolated-v0"))
+
+
+def test_shipped_zips_that_record_the_extractors_module_path_load_with_it():
+    """Two shipped zips pickle their features extractor's class by the module path
+    ``agents.standardise``: they load, and the class is ``agents.inference.standardise``'s."""
+    import base64
+    import json
+    import zipfile
+
+    from agents.inference.algorithms import load_sb3_model
+    from agents.inference.standardise import StandardisingExtractor
+
+    for name in ("student_dense_cameras", "ppo_dense_privileged"):
+        path = ROOT / "agents" / "policies" / f"{name}.zip"
+        with zipfile.ZipFile(path) as z:
+            kwargs = json.loads(z.read("data"))["policy_kwargs"][":serialized:"]
+        assert b"agents.standardise" in base64.b64decode(kwargs), name
+        model = load_sb3_model(str(path))
+        assert type(model.policy.features_extractor) is StandardisingExtractor, name

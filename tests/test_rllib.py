@@ -46,6 +46,7 @@ def test_bad_configs_name_what_is_wrong(tmp_path):
         load_config(path)
 
 
+@pytest.mark.slow
 def test_berry_train_runs_rllib_checkpoints_resumes_and_the_policy_plays(tmp_path):
     config = _small_config(tmp_path)
     run = tmp_path / "run"

@@ -39,6 +39,7 @@ def soak():
     sys.modules.pop(spec.name, None)
 
 
+@pytest.mark.slow
 def test_soak_rss_stays_flat(soak):
     result = soak.run_soak("berry_env/PickDense-v0", resets=SOAK_RESETS, steps=SOAK_STEPS,
                            warmup_resets=SOAK_WARMUP_RESETS, sample_every=500, seed=1)
@@ -53,6 +54,7 @@ def test_soak_rss_stays_flat(soak):
                     f"warm-up end, {result.get('bodies_at_end')} at the end")
 
 
+@pytest.mark.slow
 def test_closed_envs_free_their_memory(soak):
     result = soak.close_cycle("berry_env/PickDense-v0", envs=CLOSE_ENVS, warmup=5)
     assert result["all_disconnected"], "a closed env's pybullet client is still connected"
@@ -61,3 +63,11 @@ def test_closed_envs_free_their_memory(soak):
         f"RSS rose {result['peak_growth_mb']:.1f} MB over {CLOSE_ENVS} closed envs (bound {CLOSE_BOUND_MB} MB): "
         f"{[round(x, 1) for x in result['rss_mb']]}"
     )
+
+
+def test_a_short_soak_and_close_cycle_run(soak):
+    """The smallest case of both: 3 resets and 200 steps, 2 envs made and closed."""
+    result = soak.run_soak("berry_env/PickDense-v0", resets=3, steps=200, warmup_resets=1, sample_every=50, seed=1)
+    assert result["steps"] == 200 and result["resets"] >= 3
+    closed = soak.close_cycle("berry_env/PickDense-v0", envs=2, warmup=1)
+    assert closed["all_disconnected"]

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import yaml
 
 import berry_env  # noqa: F401
@@ -43,6 +45,7 @@ def _pid_running(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_killed_worker_gives_a_clear_error_and_the_run_resumes_from_its_last_checkpoint(tmp_path, monkeypatch,
                                                                                          capsys):
     from stable_baselines3 import PPO

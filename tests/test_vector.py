@@ -49,6 +49,7 @@ def test_polling_async_worker_gives_the_stock_workers_episodes():
             np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.slow
 def test_polling_subproc_vec_env_gives_subproc_vec_envs_episodes():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 

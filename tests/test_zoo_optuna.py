@@ -56,6 +56,7 @@ def _storage(url_or_path: str):
     return url_or_path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["journal", pytest.param("server", marks=pytest.mark.skipif(
     not SERVER_STORAGE, reason="set BERRY_OPTUNA_STORAGE to a database URL to test a server too"))])
 def test_two_rl_zoo3_workers_share_one_optuna_study(tmp_path, backend):

@@ -20,6 +20,7 @@ import json
 import time
 from pathlib import Path
 
+from agents.arguments import positive_int
 from agents.evaluation.evaluator import evaluate
 from agents.evaluation.ray_tasks import add_ray_argument
 from agents.evaluation.report import markdown_table, paired_comparison
@@ -181,9 +182,9 @@ def _plot(results: list[dict], path: Path) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """``berry bench``'s flags, on ``parser``."""
-    parser.add_argument("--episodes", type=int, default=50, help="episodes per env and policy (default 50)")
+    parser.add_argument("--episodes", type=positive_int, default=50, help="episodes per env and policy (default 50)")
     parser.add_argument("--seed", type=int, default=BENCH_SEED, help=f"the first seed (default {BENCH_SEED:,})")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes (same results as 1; default 2)")
+    parser.add_argument("--workers", type=positive_int, default=2, help="worker processes (same results as 1; default 2)")
     parser.add_argument("--out", default="results/bench", help="the folder of bench.md, bench.json, bench.png")
     parser.add_argument("--policy", action="append", default=None,
                         help="a policy to bench beside the controller (repeatable): an SB3 zip or a registered name; "

@@ -83,7 +83,8 @@ def evaluate(policy: str | PolicySpec, env_id: str, episodes: int, seed: int = 0
         spec = resolve_policy(policy, {"controller_overrides": controller_overrides or None, **(policy_options or {})})
     env_kwargs = {**spec.env_kwargs, **(env_kwargs or {})}  # what the policy needs, then the caller's
     seeds = list(range(seed, seed + episodes))
-    bar = _progress(episodes, f"{spec.name} on {env_id}") if progress else None
+    bar = _Progress(episodes, f"{spec.name} on {env_id}") if progress else None
+    tick = bar.update if bar else None
     records: list[dict] = []
     try:
         if ray is not None:
@@ -93,17 +94,17 @@ def evaluate(policy: str | PolicySpec, env_id: str, episodes: int, seed: int = 0
                 chunks = split_seeds(seeds, ray_tasks.chunk_count(len(seeds), cpus))
                 return [EvaluationJob(spec, env_id, chunk, env_kwargs) for chunk in chunks]
 
-            records, _ = ray_tasks.run_on_ray(make_jobs, ray, on_done=(lambda r: bar.update(len(r))) if bar else None)
+            records, _ = ray_tasks.run_on_ray(make_jobs, ray, on_done=(lambda r: tick(len(r))) if tick else None)
         elif workers == 1:
-            records = run_chunk(EvaluationJob(spec, env_id, seeds, env_kwargs), on_episode=bar.update if bar else None)
+            records = run_chunk(EvaluationJob(spec, env_id, seeds, env_kwargs), on_episode=tick)
         else:
             jobs = [EvaluationJob(spec, env_id, chunk, env_kwargs) for chunk in split_seeds(seeds, min(len(seeds), workers * 4))]
             ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
             with ctx.Pool(workers) as pool:
                 for chunk in pool.imap(run_chunk, jobs):
                     records.extend(chunk)
-                    if bar:
-                        bar.update(len(chunk))
+                    if tick:
+                        tick(len(chunk))
     finally:
         if bar:
             bar.close()
@@ -111,13 +112,26 @@ def evaluate(policy: str | PolicySpec, env_id: str, episodes: int, seed: int = 0
     return summarise(records, env_id, spec.name, seed)
 
 
-def _progress(total: int, description: str):
-    try:
-        from tqdm import tqdm
+class _Progress:
+    """A tqdm progress bar of ``total`` episodes named ``description``, shown from the first
+    episode done (an error in building the env or the policy then leaves no bar behind); nothing
+    where tqdm is not installed."""
 
-        return tqdm(total=total, unit="episode", leave=False, desc=description)
-    except ImportError:  # pragma: no cover - tqdm is in the train extra
-        return None
+    def __init__(self, total: int, description: str) -> None:
+        self.total, self.description, self.bar = total, description, None
+
+    def update(self, n: int) -> None:
+        if self.bar is None:
+            try:
+                from tqdm import tqdm
+            except ImportError:  # pragma: no cover - tqdm is in the train extra
+                return
+            self.bar = tqdm(total=self.total, unit="episode", leave=False, desc=self.description)
+        self.bar.update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 __all__ = ["evaluate", "summarise"]

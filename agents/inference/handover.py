@@ -9,7 +9,7 @@ and cuts.  The policy parts the cluster and swallows the berry, the part the pap
 fails at in dense clusters; the device's own sensors finish the pick.  Both read only what the
 robot senses, so the pair is a student in the teacher-student sense.
 
-A student's saved config asks for it with ``handover: paper`` (``agents.inference.registry.sb3_policy``;
+A student's saved config asks for it with ``handover: paper`` (``agents.inference.registry.resolve_policy``;
 the policy option ``handover`` overrides it: ``"paper"`` or ``"none"``).
 """
 

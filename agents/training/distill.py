@@ -66,6 +66,7 @@ import numpy as np
 import yaml
 
 import berry_env  # noqa: F401  (registers the ids)
+from agents.arguments import positive_int
 from agents.inference.algorithms import model_config
 from agents.inference.closing_head import HEAD_FILE
 from agents.inference.handover import check_handover
@@ -395,7 +396,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """``berry distill``'s flags, on ``parser``."""
     parser.add_argument("--config", required=True, help="a distillation YAML (configs/distill/*.yaml)")
     parser.add_argument("--resume", default=None, metavar="RUN_DIR", help="go on from this run's last finished round")
-    parser.add_argument("--rounds", type=int, default=None, help="override the config's rounds")
+    parser.add_argument("--rounds", type=positive_int, default=None, help="override the config's rounds")
     parser.add_argument("--out", default=None, help="override the config's out_dir")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser

@@ -62,6 +62,7 @@ import gymnasium as gym
 import yaml
 
 import berry_env  # noqa: F401
+from agents.arguments import positive_int
 from agents.inference.algorithms import algorithm_class
 from agents.training.config import check_config_keys, with_overrides
 from berry_env.config import load_yaml
@@ -451,7 +452,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--config", required=True, help="a training YAML (configs/train/*.yaml, configs/rllib/*.yaml)")
     parser.add_argument("--resume", default=None,
                         help="a checkpoint to continue from: a checkpoint zip (SB3), a checkpoint folder (RLlib)")
-    parser.add_argument("--total-timesteps", type=int, default=None, help="override the config's total_timesteps")
+    parser.add_argument("--total-timesteps", type=positive_int, default=None, help="override the config's total_timesteps")
     parser.add_argument("--out", default=None, help="override the config's out_dir")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (RLlib: no line per iteration)")
     return parser
