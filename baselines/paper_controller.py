@@ -33,7 +33,7 @@ import numpy as np
 
 from berry_env import portable_math as pm
 from berry_env.config import config_dir, load_yaml, require_finite_numbers
-from berry_env.observation import CAMERA, STATE, decode_camera, decode_observation
+from berry_env.observation import CAMERA, STATE, decode_camera, decode_container_camera, decode_observation
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import finger_angle, servo_angle_for_opening
 from berry_env.perception.ir_sensor import IRCalibration, IRSensorSpec
@@ -76,6 +76,11 @@ class ControllerConfig:
     z_tolerance_mm: float
     camera_weight_power: float
     camera_forgetting: float
+    stem_d_max: str
+    """Where the stem move (Eq. 12-13) takes D_max from: ``first_look`` (the camera's detection the
+    episode starts from, the paper's) or ``bottom_view`` (the container camera's latest detection,
+    the paper's bottom view of Fig. 11(b), on ``obs_mode="cameras"`` observations; the first look
+    where it has none younger than ``BOTTOM_VIEW_MAX_AGE_S``)."""
 
     @classmethod
     def load(cls, path: str | Path = CONFIG_PATH, **overrides) -> ControllerConfig:
@@ -89,8 +94,19 @@ class ControllerConfig:
         missing = sorted(valid - set(values))
         if missing:
             raise ValueError(f"{path}: missing controller setting(s) {missing}")
+        choice = values.pop("stem_d_max")
+        if choice not in STEM_D_MAX_SOURCES:
+            raise ValueError(f"controller setting stem_d_max must be one of {list(STEM_D_MAX_SOURCES)}, got {choice!r}")
         require_finite_numbers(values, "controller setting")
-        return cls(**values)
+        return cls(**values, stem_d_max=choice)
+
+
+STEM_D_MAX_SOURCES = ("first_look", "bottom_view")
+"""The values of ``ControllerConfig.stem_d_max``."""
+
+BOTTOM_VIEW_MAX_AGE_S = 0.5
+"""[s] the oldest container-camera detection the ``bottom_view`` stem move takes D_max from.  Ours:
+five of the camera's 10 Hz frames; the berry sits still in the fingers during the alignment."""
 
 
 def detected_d_max(decoded: dict) -> float:
@@ -257,9 +273,9 @@ class PaperController:
                 pid_x, pid_y = self._pids[i]
                 v[0], v[1] = pid_x(ex), pid_y(ey)
                 if math.hypot(ex, ey) < mm(c.threshold_mm):
-                    self._start_stem(st, disp, d_max)
+                    self._start_stem(st, disp, self._stem_d_max(obs, d_max))
             if st.phase == Phase.ALIGN and st.time_in_phase > c.align_timeout_s:
-                self._start_stem(st, disp, d_max)
+                self._start_stem(st, disp, self._stem_d_max(obs, d_max))
         elif st.phase == Phase.STEM:
             dz = st.target_z - disp[2]
             v[2] = float(np.clip(dz * c.z_gain_per_s, -self.action_scale, self.action_scale))
@@ -292,6 +308,17 @@ class PaperController:
         if st.aim_weight <= 0.0:
             return disp
         return disp - st.aim_sum / st.aim_weight
+
+    def _stem_d_max(self, obs: np.ndarray, d_max: float) -> float:
+        """[m] the D_max of the stem move (``stem_d_max``): ``d_max`` (the first look's), or the
+        container camera's latest detection, clipped as ``detected_d_max`` clips, where it has one
+        younger than ``BOTTOM_VIEW_MAX_AGE_S``."""
+        if self.config.stem_d_max != "bottom_view":
+            return d_max
+        view = decode_container_camera(obs)
+        if view["hidden"] >= 1.0 or view["age"] > BOTTOM_VIEW_MAX_AGE_S:  # no detection, or none of late
+            return d_max
+        return float(np.clip(view["diameter"], mm(10), mm(60)))
 
     def _start_stem(self, st: _EnvState, disp: np.ndarray, d_max: float) -> None:
         """Eq. 11-13: the z move that leaves ``stem_length_mm`` of stem."""

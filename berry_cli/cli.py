@@ -100,10 +100,15 @@ def _eval(args: argparse.Namespace) -> int:
     if reference is not None:
         try:
             paired = paired_comparison(result["episodes_detail"], reference["episodes_detail"])
+            shippable = (paired_comparison(result["episodes_detail"], reference["episodes_detail"], "shippable_success")
+                         if all("shippable_success" in r for r in reference["episodes_detail"]) else None)
         except ValueError as exc:
             raise ValueError(f"--paired-with {args.paired_with!r}: {exc}") from None
-        result["paired_with"] = {"file": args.paired_with, "policy": reference.get("policy"), **paired}
+        result["paired_with"] = {"file": args.paired_with, "policy": reference.get("policy"), **paired,
+                                 "shippable": shippable}
         print(f"damage-free, paired with {reference.get('policy')} ({args.paired_with}): {format_paired(paired)}")
+        if shippable is not None:
+            print(f"shippable, paired with {reference.get('policy')} ({args.paired_with}): {format_paired(shippable)}")
     if args.json:
         write_json(result, args.json)
         print(f"wrote {args.json}")
@@ -195,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help='JSON dict of the policy\'s options, e.g. \'{"sample": true}\' for an RLlib checkpoint')
     ev.add_argument("--paired-with", default=None, metavar="JSON",
                     help="another berry eval --json file of the same env and seeds: print (and write) the "
-                         "exact paired comparison of the two runs' damage-free picks")
+                         "exact paired comparison of the two runs' damage-free picks and shippable picks")
     ev.set_defaults(func=_eval)
     be = sub.add_parser("bench", help="the main job: baseline vs shipped policies on the Pick envs (held-out seeds)")
     bench.add_arguments(be).set_defaults(func=bench.run_command)

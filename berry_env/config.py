@@ -58,6 +58,7 @@ SCENE_SCHEMA: dict[str, str] = {
     "container_capacity": "int",
     "bruise_force_n": "positive",
     "drop_height_mm": "positive",
+    "stem_spec_mm": "range",
 }
 
 CALIBRATIONS = ("measured", "ideal")
@@ -106,6 +107,7 @@ SCENE_LIMITS: dict[str, tuple] = {
     "diameter_sigma_mm": (0, 30, "an error of the detected shoulder diameter (10-60 mm)"),
     "diameter_occlusion_sigma_mm": (0, 30, "an error of the detected shoulder diameter (10-60 mm)"),
     "container_capacity": (1, 100, "berries the container holds"),
+    "stem_spec_mm": (0, 50, "the stem left on a picked berry, from none to longer than the cut can leave"),
 }
 
 SENSOR_LIMITS: dict[str, tuple] = {

@@ -18,3 +18,6 @@ z_tolerance_mm: 0.5
 # fused estimate of the target's detections; a detection's weight is (1 - its hidden fraction)^power
 camera_weight_power: 2.0
 camera_forgetting: 0.0        # share of the older detections' weight dropped at each new one: 0 = all alike, 1 = the latest only
+# D_max of the stem move (Eq. 12-13): first_look (the camera's detection the episode starts from, the
+# paper's) or bottom_view (the container camera's latest detection, Fig. 11(b); obs_mode="cameras")
+stem_d_max: first_look

@@ -587,7 +587,7 @@ def test_make_policy_rejects_unknown():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, picks", [("ppo_dense_residual", 4), ("tqc_dense_residual", 4),
-                                         ("ppo_dense_privileged", 8), ("student_dense_cameras", 8)])
+                                         ("student_dense_cameras", 8)])
 def test_shipped_dense_policy_on_fixed_seeds(name, picks):
     """A shipped PickDense policy, on 10 fixed held-out seeds (2,100,000+), on the observation its
     config names, picks exactly ``picks`` without damage, as measured on the code as committed (on

@@ -218,7 +218,9 @@ def test_berry_eval_cli_pairs_two_runs(tmp_path):
     assert done.returncode == 0, done.stderr
     a, b = json.loads(baseline_run.read_text()), json.loads(random_run.read_text())
     expected = paired_comparison(a["episodes_detail"], b["episodes_detail"])
-    assert a["paired_with"] == {"file": str(random_run), "policy": "random", **expected}
+    shippable = paired_comparison(a["episodes_detail"], b["episodes_detail"], "shippable_success")
+    assert a["paired_with"] == {"file": str(random_run), "policy": "random", **expected, "shippable": shippable}
+    assert shippable["key"] == "shippable_success" and "shippable, paired with random" in done.stdout
     assert expected["only_policy"] >= 1  # the controller picks isolated berries, random actions do not
     assert f"+{expected['only_policy']} / -{expected['only_reference']}" in done.stdout
     b["env_id"] = "berry_env/PickDense-v0"

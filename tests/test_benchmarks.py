@@ -205,3 +205,15 @@ def test_every_benchmark_imports_and_answers_help(script, monkeypatch, capsys):
     with pytest.raises(SystemExit) as done:
         module.main()
     assert done.value.code == 0 and "usage:" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_stem_spread_groups_the_controllers_stems(tmp_path):
+    text, figures = _run("stem_spread.py", "--episodes", "4", "--workers", "1", tmp_path=tmp_path)
+    for env_id in ("berry_env/PickIsolated-v0", "berry_env/PickDense-v0"):
+        env = figures["envs"][env_id]
+        records = env["records"]
+        assert env["groups"]["all cut"]["episodes"] == len(records) >= 1
+        assert all(r["stem_in_spec"] == (5.0 <= r["stem_length_mm"] <= 15.0) for r in records)
+        assert set(env["correlations"]) == {"d_max_error_mm", "tilt_deg"}
+    assert "| PickDense-v0 | none of these |" in text and "correlation with the D_max error" in text

@@ -14,7 +14,8 @@ from gymnasium.utils.env_checker import check_env, env_render_passive_checker
 import berry_env
 from berry_env.tasks.pick import REWARD_TERMS
 
-INFO_KEYS = {"is_success", "target_cut", "damaged", "wrong_berries", "stem_length_mm", "sim_time_s"} | {
+INFO_KEYS = {"is_success", "target_cut", "damaged", "wrong_berries", "stem_length_mm", "stem_in_spec",
+             "sim_time_s"} | {
     f"reward_{t}" for t in REWARD_TERMS
 }
 

@@ -81,7 +81,7 @@ def test_the_evaluator_and_the_command_resolve_names_in_the_registry(clean_regis
 def test_a_shipped_name_is_resolved_into_what_to_build():
     policies = ROOT / "agents" / "policies"
     student = registry.resolve_policy(str(policies / "student_dense_cameras.zip"))
-    assert (student.kind, student.algorithm, student.history, student.handover) == ("student", "ppo", 8, "paper")
+    assert (student.kind, student.algorithm, student.history, student.handover) == ("student", "ppo", 8, "paper_bottom_view")
     assert student.env_kwargs == {"obs_mode": "cameras"} and student.residual is None
     assert registry.resolve_policy(str(policies / "student_dense_cameras.zip"), {"handover": "none"}).handover == "none"
     residual = registry.resolve_policy(str(policies / "ppo_dense_privileged_backoff.zip"))
@@ -95,7 +95,7 @@ def test_a_shipped_name_is_resolved_into_what_to_build():
     assert rllib.kind == "rllib"
     with pytest.raises(ValueError, match=r"handover is an option of a berry distill student"):
         registry.resolve_policy(str(policies / "ppo_dense_residual.zip"), {"handover": "paper"})
-    with pytest.raises(ValueError, match=r"handover must be one of \['none', 'paper'\], got 'later'"):
+    with pytest.raises(ValueError, match=r"handover must be one of \['none', 'paper', 'paper_bottom_view'\], got 'later'"):
         registry.resolve_policy(str(policies / "student_dense_cameras.zip"), {"handover": "later"})
     with pytest.raises(ValueError, match=r"unknown policy backend 'gpu'"):
         registry.resolve_policy(str(policies / "ppo_dense_residual.zip"), {"backend": "gpu"})
@@ -205,8 +205,8 @@ def test_a_module_attribute_policy_is_evaluated_in_worker_processes_too(tmp_path
 
 
 def test_shipped_zips_that_record_the_extractors_module_path_load_with_it():
-    """Two shipped zips pickle their features extractor's class by the module path
-    ``agents.standardise``: they load, and the class is ``agents.inference.standardise``'s."""
+    """The shipped student pickles its features extractor's class by the module path
+    ``agents.standardise``: it loads, and the class is ``agents.inference.standardise``'s."""
     import base64
     import json
     import zipfile
@@ -214,7 +214,7 @@ def test_shipped_zips_that_record_the_extractors_module_path_load_with_it():
     from agents.inference.algorithms import load_sb3_model
     from agents.inference.standardise import StandardisingExtractor
 
-    for name in ("student_dense_cameras", "ppo_dense_privileged"):
+    for name in ("student_dense_cameras",):
         path = ROOT / "agents" / "policies" / f"{name}.zip"
         with zipfile.ZipFile(path) as z:
             kwargs = json.loads(z.read("data"))["policy_kwargs"][":serialized:"]

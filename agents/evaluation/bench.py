@@ -76,6 +76,8 @@ def _evaluate_all(specs: list[PolicySpec], episodes: int, seed: int, workers: in
                 baseline = r
             else:  # episode by episode against the controller's run on the same seeds
                 r["vs_baseline"] = paired_comparison(r["episodes_detail"], baseline["episodes_detail"])
+                r["vs_baseline_shippable"] = paired_comparison(r["episodes_detail"], baseline["episodes_detail"],
+                                                               key="shippable_success")
             if name == CAMERA_BASELINE:
                 camera = r
             elif camera is not None and name != "baseline":  # and against the controller on the camera stream
@@ -92,10 +94,11 @@ def _write(results, names, episodes, seed, workers, out, oracle, wall, ray) -> N
     header = (f"`{command}`: {episodes} episodes per env "
               f"and policy, seeds {seed}..{seed + episodes - 1} (held out from training), {wall:.0f} s wall time.\n\n")
     if len(names) > 1:  # the paired column is there
-        header += ("The paired columns compare each policy with the controller (and, after it, with the "
-                   "controller on the camera stream, `baseline-camera`) episode by episode, damage-free: "
-                   "+episodes only it picked / -episodes only the other picked, and the exact McNemar "
-                   "p-value of that split.\n\n")
+        header += ("The paired columns compare each policy with the controller (damage-free and shippable) and, "
+                   "after it, with the controller on the camera stream, `baseline-camera` (damage-free), episode "
+                   "by episode: +episodes only it picked / -episodes only the other picked, and the exact McNemar "
+                   "p-value of that split.  Shippable: damage-free with the target's stem within the scene's "
+                   "`stem_spec_mm` (5-15 mm).\n\n")
     if oracle:
         header += (f"\"{ORACLE_ROW}\" is `baselines/oracle.py`, which reads the true poses of the target and its "
                    "peduncle: a reference for what perfect perception reaches, not a policy the device could run.\n\n")

@@ -39,6 +39,7 @@ def run_episode(env, policy, seed: int) -> dict:
         "seed": seed,
         "success": bool(info["target_cut"] and info["target_in_container"] and not info["wrong_berries"]),
         "damage_free_success": bool(info["is_success"]),
+        "shippable_success": bool(info["is_success"] and info.get("stem_in_spec") is True),
         "damaged": bool(info["damaged"]),
         "wrong": bool(info["wrong_berries"]),
         "stem_length_mm": info["stem_length_mm"],

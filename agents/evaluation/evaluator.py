@@ -12,7 +12,11 @@ Metrics (Pick envs; each episode picks one target):
 * ``success_rate``: the target cut and in the container and no other berry cut or
   swallowed, damage allowed (the paper's "success counting damaged berries",
   Table III), with ``success_ci95``, its 95 % Wilson interval;
-* ``damage_free_success_rate``: the same and nothing damaged (``info["is_success"]``);
+* ``damage_free_success_rate``: the same and nothing damaged (``info["is_success"]``), with
+  ``damage_free_success_ci95``;
+* ``shippable_success_rate``: the same and the target's stem shippable (``info["stem_in_spec"]``:
+  within the scene's ``stem_spec_mm``, 5-15 mm by default), with ``shippable_success_ci95``: what
+  a grower can sell, and the rate to cite for a picking policy;
 * ``damage_rate``, ``wrong_berry_rate``: episodes with a damaged berry / with another
   berry cut or swallowed;
 * ``stem_length_mm``: {mean, std} over the episodes whose target was cut;
@@ -54,6 +58,8 @@ def summarise(records: list[dict], env_id: str, policy: str, seed: int) -> dict:
         "success_ci95": wilson_interval(wins, n),
         "damage_free_success_rate": sum(r["damage_free_success"] for r in records) / n if n else 0.0,
         "damage_free_success_ci95": wilson_interval(sum(r["damage_free_success"] for r in records), n),
+        "shippable_success_rate": sum(r["shippable_success"] for r in records) / n if n else 0.0,
+        "shippable_success_ci95": wilson_interval(sum(r["shippable_success"] for r in records), n),
         "damage_rate": sum(r["damaged"] for r in records) / n if n else 0.0,
         "wrong_berry_rate": sum(r["wrong"] for r in records) / n if n else 0.0,
         "stem_length_mm": stats(stems),

@@ -36,32 +36,35 @@ def format_paired(comparison: dict | None) -> str:
 
 
 def markdown_table(results: list[dict]) -> str:
-    """The results as a Markdown table."""
+    """The results as a Markdown table: with the paired columns where the results carry them
+    (``vs_baseline``, ``vs_baseline_shippable``, ``vs_camera_baseline``: ``berry bench``'s)."""
 
     def fmt(stat, digits=1):
         return "-" if stat["mean"] is None else f"{stat['mean']:.{digits}f} +/- {stat['std']:.{digits}f}"
 
-    paired = any("vs_baseline" in r for r in results)
-    paired_camera = any("vs_camera_baseline" in r for r in results)
-
-    def vs(r, key="vs_baseline"):
-        return format_paired(r.get(key))
-
+    paired = [(key, title) for key, title in PAIRED_COLUMNS if any(key in r for r in results)]
     lines = [
-        "| env | policy | episodes | success [95 % CI] | damage-free success | damage | wrong berries | stem length [mm] | time per berry [s] |"
-        + (" damage-free vs controller, paired |" if paired else "")
-        + (" vs baseline-camera, paired |" if paired_camera else ""),
-        "|---|---|---:|---|---:|---:|---:|---:|---:|" + ("---:|" if paired else "") + ("---:|" if paired_camera else ""),
+        "| env | policy | episodes | success [95 % CI] | damage-free success | shippable success [95 % CI] | damage "
+        "| wrong berries | stem length [mm] | time per berry [s] |" + "".join(f" {title} |" for _, title in paired),
+        "|---|---|---:|---|---:|---|---:|---:|---:|---:|" + "---:|" * len(paired),
     ]
     for r in results:
         lo, hi = r["success_ci95"]
+        s_lo, s_hi = r["shippable_success_ci95"]
         lines.append(
             f"| {r['env_id']} | {r['policy']} | {r['episodes']} | {r['success_rate']:.1%} [{lo:.1%}, {hi:.1%}] "
-            f"| {r['damage_free_success_rate']:.1%} | {r['damage_rate']:.1%} | {r['wrong_berry_rate']:.1%} "
-            f"| {fmt(r['stem_length_mm'])} | {fmt(r['time_per_berry_s'], 2)} |" + (f" {vs(r)} |" if paired else "")
-            + (f" {vs(r, 'vs_camera_baseline')} |" if paired_camera else "")
+            f"| {r['damage_free_success_rate']:.1%} | {r['shippable_success_rate']:.1%} [{s_lo:.1%}, {s_hi:.1%}] "
+            f"| {r['damage_rate']:.1%} | {r['wrong_berry_rate']:.1%} "
+            f"| {fmt(r['stem_length_mm'])} | {fmt(r['time_per_berry_s'], 2)} |"
+            + "".join(f" {format_paired(r.get(key))} |" for key, _ in paired)
         )
     return "\n".join(lines)
+
+
+PAIRED_COLUMNS = (("vs_baseline", "damage-free vs controller, paired"),
+                  ("vs_baseline_shippable", "shippable vs controller, paired"),
+                  ("vs_camera_baseline", "damage-free vs baseline-camera, paired"))
+"""The paired columns of :func:`markdown_table`: a result's key and the column's title."""
 
 
 def write_json(result, path: str) -> None:

@@ -9,8 +9,8 @@ and cuts.  The policy parts the cluster and swallows the berry, the part the pap
 fails at in dense clusters; the device's own sensors finish the pick.  Both read only what the
 robot senses, so the pair is a student in the teacher-student sense.
 
-A student's saved config asks for it with ``handover: paper`` (``agents.inference.registry.resolve_policy``;
-the policy option ``handover`` overrides it: ``"paper"`` or ``"none"``).
+A student's saved config asks for it with ``handover: paper`` or ``handover: paper_bottom_view``
+(``agents.inference.registry.resolve_policy``; the policy option ``handover`` overrides it).
 """
 
 from __future__ import annotations
@@ -21,9 +21,14 @@ import numpy as np
 
 from berry_env.observation import decode_observation
 
-HANDOVERS = ("none", "paper")
-"""The values of a student's ``handover`` setting: act alone, or hand over to the paper's
-alignment and cut (:class:`PaperHandover`)."""
+HANDOVERS = ("none", "paper", "paper_bottom_view")
+"""The values of a student's ``handover`` setting: act alone; hand over to the paper's alignment and
+cut (:class:`PaperHandover`); or the same with the stem move's D_max from the container camera,
+the paper's bottom view of Fig. 11(b) (the controller's ``stem_d_max: bottom_view``; an
+``obs_mode="cameras"`` student only)."""
+
+HANDOVER_CONTROLLER = {"paper": {}, "paper_bottom_view": {"stem_d_max": "bottom_view"}}
+"""The controller settings (``configs/baseline.yaml`` overrides) each hand-over runs with."""
 
 MIN_OPEN_SERVO = math.radians(5.0)
 """[rad] 5 degrees: the servo angle below which no hand-over happens.  Ours, because there the
@@ -77,4 +82,4 @@ class PaperHandover:
         return servo >= MIN_OPEN_SERVO and c.swallowed(obs)
 
 
-__all__ = ["HANDOVERS", "MIN_OPEN_SERVO", "PaperHandover", "check_handover"]
+__all__ = ["HANDOVERS", "HANDOVER_CONTROLLER", "MIN_OPEN_SERVO", "PaperHandover", "check_handover"]

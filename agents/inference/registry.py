@@ -27,8 +27,9 @@ stable-baselines3 model: loaded as the algorithm that trained it and run through
 ``agents.inference.history.HistoryPolicy``).  Option ``backend``: ``portable`` (the same bits on
 every CPU), ``torch`` (the model's own ``predict``) or None (``$BERRY_POLICY_BACKEND``, else
 ``portable``).  Option ``handover`` (a student only): ``"paper"`` (the paper's alignment and cut
-once the berry is swallowed, ``agents.inference.handover``) or ``"none"``; by default the
-student's saved config says.
+once the berry is swallowed, ``agents.inference.handover``), ``"paper_bottom_view"`` (the same,
+the stem move's D_max from the container camera) or ``"none"``; by default the student's saved
+config says.
 
 A folder holding an RLlib checkpoint (``berry train``'s ``OUT_DIR/checkpoint`` of a ``backend:
 rllib`` config) is that PPO policy (``agents.inference.rllib_policy.RLlibPolicy``: the mean
@@ -287,7 +288,7 @@ def build_policy(spec: PolicySpec, env: Any):
     backend = spec.options.get("backend")
     if spec.kind == "student":
         from agents.inference.closing_head import load_closing_head
-        from agents.inference.handover import PaperHandover
+        from agents.inference.handover import HANDOVER_CONTROLLER, PaperHandover
         from agents.inference.history import HistoryPolicy
 
         head = load_closing_head(spec.closing_head, backend) if spec.closing_head else None
@@ -295,8 +296,12 @@ def build_policy(spec: PolicySpec, env: Any):
         if spec.handover == "none":
             return student
         if env.action_space.shape != (5,):
-            raise ValueError(f"handover 'paper' needs a Pick env (5 actions), got action shape {env.action_space.shape}")
-        return PaperHandover(student, baseline_policy(env))
+            raise ValueError(f"handover {spec.handover!r} needs a Pick env (5 actions), got action shape "
+                             f"{env.action_space.shape}")
+        if spec.handover == "paper_bottom_view" and getattr(env.unwrapped, "obs_mode", None) != "cameras":
+            raise ValueError(f"handover 'paper_bottom_view' needs the container camera (obs_mode='cameras'), got "
+                             f"obs_mode={getattr(env.unwrapped, 'obs_mode', None)!r}")
+        return PaperHandover(student, baseline_policy(env, HANDOVER_CONTROLLER[spec.handover]))
     if spec.kind == "residual":
         from agents.inference.residual import ResidualAgent
 

@@ -34,4 +34,4 @@ train_env_ids:
 - berry_env/PickIsolated-v0
 - berry_env/PickDense-v0
 - berry_env/PickCluster-v0
-handover: paper
+handover: paper_bottom_view

@@ -30,8 +30,8 @@ the same vectors, for RL fine-tuning).  DAgger round ``i``:
    count alike; without it the fitted command never reaches the threshold);
 3. save the student (``round_<i>/model.zip``), evaluate it on ``eval_episodes`` held-out episodes
    (seeds ``eval_seed`` ...) through ``agents.evaluation.evaluator`` as ``berry eval`` would, log its
-   damage-free rate and loss to TensorBoard (``tb/``) and ``progress.csv``, and keep the best as
-   ``best/model.zip``.
+   damage-free and shippable rates and loss to TensorBoard (``tb/``) and ``progress.csv``, and keep
+   the best by shippable rate (damage-free with the target's stem in spec) as ``best/model.zip``.
 
 ``closing_head: true`` gives the student a second network, fitted each round to the teacher's
 closing flag by a logistic loss, that sets the opening command to -1 wherever it says the teacher
@@ -336,7 +336,7 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
             table = csv.writer(fh)
             if new_log:
                 table.writerow(["round", "beta", "labelled_steps", "rollout_success", "loss", "closing_head_loss",
-                                "eval_damage_free", "wall_s"])
+                                "eval_damage_free", "wall_s", "eval_shippable"])
             for i in range(first, cfg["rounds"]):
                 t0 = time.time()
                 beta = cfg["beta0"] * cfg["beta_decay"] ** i
@@ -366,22 +366,23 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 path = save_student(model, cfg, out / f"round_{i}", head)
                 result = evaluate(str(path), cfg["env_id"], cfg["eval_episodes"], cfg["eval_seed"],
                                   cfg["eval_workers"], dict(cfg["env_kwargs"]))
-                rate = result["damage_free_success_rate"]
-                if rate > best:
-                    best = rate
+                rate, shippable = result["damage_free_success_rate"], result["shippable_success_rate"]
+                if shippable > best:  # the best round by shippable picks (damage-free, the stem in spec)
+                    best = shippable
                     save_student(model, cfg, out / "best", head)
                 np.savez_compressed(out / "data.npz", inputs=data_x, labels=data_y, teacher_closing=data_closing)
                 state_file.write_text(json.dumps({"round": i, "best": best, "rng": rng.bit_generator.state}))
                 wall = time.time() - t0
-                table.writerow([i, beta, len(inputs), stats["success"], loss, head_loss, rate, round(wall, 1)])
+                table.writerow([i, beta, len(inputs), stats["success"], loss, head_loss, rate, round(wall, 1), shippable])
                 fh.flush()
                 for key, value in (("beta", beta), ("labelled_steps", len(inputs)), ("rollout_success", stats["success"]),
-                                   ("loss", loss), ("closing_head_loss", head_loss), ("eval_damage_free", rate)):
+                                   ("loss", loss), ("closing_head_loss", head_loss), ("eval_damage_free", rate),
+                                   ("eval_shippable", shippable)):
                     writer.add_scalar(f"distill/{key}", value, i)
                 writer.flush()
                 log(f"round {i}: beta {beta:.3f}, {len(inputs)} labelled steps, rollouts {stats['success']:.0%}, "
                     f"loss {loss:.4f}{f', closing head loss {head_loss:.4f}' if head is not None else ''}, "
-                    f"held-out damage-free {rate:.1%} ({wall:.0f} s)")
+                    f"held-out damage-free {rate:.1%}, shippable {shippable:.1%} ({wall:.0f} s)")
     finally:
         if bar is not None:
             bar.close()

@@ -243,6 +243,7 @@ class BerryEnv(gym.Env, EzPickle):
         time_weight: float = RewardWeights.time_weight,
         success_weight: float = RewardWeights.success_weight,
         failure_weight: float = RewardWeights.failure_weight,
+        stem_weight: float = RewardWeights.stem_weight,
         **overrides: Any,
     ) -> None:
         if isinstance(scene, str) and scene == "":  # not given: the env's own scene
@@ -251,7 +252,7 @@ class BerryEnv(gym.Env, EzPickle):
             self, render_mode=render_mode, obs_mode=obs_mode, reward_type=reward_type, scene=scene,
             geometry=geometry, alignment_weight=alignment_weight, swallow_weight=swallow_weight,
             neighbour_weight=neighbour_weight, damage_weight=damage_weight, time_weight=time_weight,
-            success_weight=success_weight, failure_weight=failure_weight, **overrides,
+            success_weight=success_weight, failure_weight=failure_weight, stem_weight=stem_weight, **overrides,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:  # a non-string raises there
             raise ValueError(f"render_mode={render_mode!r} is not one of {[None, *self.metadata['render_modes']]}")
@@ -272,7 +273,7 @@ class BerryEnv(gym.Env, EzPickle):
         self.geometry = geometry
         self.weights = RewardWeights(
             alignment_weight, swallow_weight, neighbour_weight, damage_weight, time_weight, success_weight,
-            failure_weight,
+            failure_weight, stem_weight,
         )
         self.render_mode = render_mode
         self.obs_mode = obs_mode

@@ -17,6 +17,7 @@ import numpy as np
 from berry_env import portable_math as pm
 from berry_env.berry.shape import BerryShape
 from berry_env.sim.plant import BerrySpec, LeafSpec
+from berry_env.sim.specs import StemSpec
 from berry_env.units import MM_PER_M, deg, mm
 
 GUTTER_UNDERSIDE = 0.92
@@ -53,6 +54,8 @@ class SceneSpec:
     detection_occlusion_sigma: float
     diameter_sigma: float
     diameter_occlusion_sigma: float
+    stem_spec: StemSpec = StemSpec()
+    """The stem a picked berry may keep and still be shipped."""
     cluster_heads: tuple[int, ...] = (0,)
     """Index of each cluster's central berry."""
 
@@ -317,5 +320,6 @@ def sample_scene(cfg: dict, rng: np.random.Generator) -> SceneSpec:
         detection_occlusion_sigma=mm(cfg["detection_occlusion_sigma_mm"]),
         diameter_sigma=mm(cfg["diameter_sigma_mm"]),
         diameter_occlusion_sigma=mm(cfg["diameter_occlusion_sigma_mm"]),
+        stem_spec=StemSpec(mm(cfg["stem_spec_mm"][0]), mm(cfg["stem_spec_mm"][1])),
         cluster_heads=tuple(heads),
     )

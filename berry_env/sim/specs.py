@@ -218,6 +218,33 @@ class DamageSpec:
         _check_positive(self, ("bruise_force", "drop_height"))
 
 
+@dataclass(frozen=True)
+class StemSpec:
+    """The stem a picked berry may keep and still be shipped: ``low`` to ``high`` [m] (overridable
+    from the scene config, ``stem_spec_mm``).
+
+    [5, 15] mm: ours, the paper's preset 10 mm plus or minus 5 mm.  The device cuts at a preset
+    10 mm and leaves 10.13 +/- 2.64 mm on isolated berries (Fig. 12; Sec. III-C: with too large a z
+    error "the gripper will either cut the body of the strawberry or too long stem"), so 5 mm is
+    about two of its standard deviations: the band its own stem control keeps about 95 % of its
+    isolated picks in.  No grading standard gives a length: the UNECE standard for strawberries
+    (FFV-35) asks only that the calyx, and the stalk where there is one, be fresh and green.  A
+    shorter stem puts the cut at the calyx; a longer one can pierce the other berries of a
+    punnet.  Set before any policy was trained or selected for it."""
+
+    low: float = 0.005
+    high: float = 0.015
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.low <= self.high:
+            raise ValueError(f"stem spec [{self.low!r}, {self.high!r}] m must have 0 <= low <= high")
+
+    def error(self, stem: float) -> float:
+        """[m] how far ``stem`` [m] lies outside the spec: 0 inside it, ``stem - low`` (< 0) below
+        it, ``stem - high`` (> 0) above it."""
+        return stem - self.low if stem < self.low else stem - self.high if stem > self.high else 0.0
+
+
 def spec_from_dict(cls, values: dict | None, where: str):
     """Build a spec dataclass from a dict, naming any unknown key and the valid ones."""
     values = dict(values or {})

@@ -170,7 +170,7 @@ class BerryWorld:
     * reading: ``fruit_states``, ``fruit_pose``, ``fruit_shoulder_centre``, ``stem_top``,
       ``rest_calyx``, ``peduncle_stretch``, ``mount_position``, ``mount_velocity``,
       ``servo_angle``, ``finger_q``, ``gripper_press_forces``, ``berry_touches``, ``in_punnet``,
-      ``ir_beams``, ``count_blocked_lines``, ``fruit_speeds``, ``bodies_inside_world``,
+      ``ir_beams``, ``ir_beam_berries``, ``count_blocked_lines``, ``fruit_speeds``, ``bodies_inside_world``,
       ``image_client``; and the attributes ``scene``, ``berries``, ``leaves``, ``sim_time``,
       ``pose_version``, ``geometry``, ``sim``, ``servo_spec``, ``mount_spec``, ``materials``,
       ``client`` (the physics' ``BulletClient``, for measurements) and ``sight_client`` (the
@@ -552,9 +552,7 @@ class BerryWorld:
         """The three IR beams cast now: (distance [m] from each sensor face to what it hits, inf
         where nothing lies within ``IR_RAY_LENGTH``; what each hits: "finger", "berry", "leaf",
         "other" (gutter, ground) or "none")."""
-        start, end, _ = self.gripper.ir_rays(self._joints[:3], self._joints[FINGER_LINKS[0]:], IR_RAY_LENGTH,
-                                             IR_RAY_INSET)
-        hits = self.client.rayTestBatch(start, end)
+        hits = self._cast_ir_beams()
         dist = [math.inf] * 3
         kinds = ["none"] * 3
         for k, h in enumerate(hits):
@@ -571,6 +569,18 @@ class BerryWorld:
             else:
                 kinds[k] = "other"
         return np.array(dist), kinds
+
+    def ir_beam_berries(self) -> list[int | None]:
+        """The index of the berry each of the three IR beams meets first now (None where a beam
+        meets another body or nothing): which berry the IR sensors see, for analysis (a sensor
+        reads only a distance, ``ir_beams``)."""
+        return [self.berry_index.get(h[0]) if h[0] >= 0 else None for h in self._cast_ir_beams()]
+
+    def _cast_ir_beams(self) -> list:
+        """Bullet's ``rayTestBatch`` results of the three IR beams cast now."""
+        start, end, _ = self.gripper.ir_rays(self._joints[:3], self._joints[FINGER_LINKS[0]:], IR_RAY_LENGTH,
+                                             IR_RAY_INSET)
+        return self.client.rayTestBatch(start, end)
 
     # ------------------------------------------------------------------ cutting
     def cut(self) -> list[int]:

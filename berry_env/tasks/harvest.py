@@ -10,7 +10,9 @@ observation is relative to the punnet's drop point.  Actions 5 (travel at
 Success: every target in the punnet, nothing damaged, no unripe berry taken.  Dense reward per
 step: ``success_weight`` x targets newly in the punnet - ``damage_weight`` x berries newly
 damaged - ``time_weight`` (reported as ``info["reward_harvest"]``); sparse: 1 at the end of a
-successful episode, else 0.
+successful episode, else 0.  ``info["stem_in_spec"]``: whether every picked target's stem is
+shippable (the scene's ``stem_spec_mm``; None before one is picked), ``info["stems_in_spec"]`` how
+many are.
 """
 
 from __future__ import annotations
@@ -103,6 +105,7 @@ class HarvestTask(BerryTask):
         unripe = np.array([not b.spec.ripe for b in world.berries])
         wrong = np.flatnonzero(unripe & (st.cut | st.torn | st.in_container | st.in_punnet))
         stems = st.stem_length_left[targets][st.cut[targets]]
+        in_spec = [world.scene.stem_spec.error(float(stem)) == 0.0 for stem in stems]
         picked = int(st.cut[targets].sum())
         in_punnet = int(st.in_punnet[targets].sum())
         return {
@@ -112,6 +115,8 @@ class HarvestTask(BerryTask):
             "damaged": tuple(int(i) for i in np.flatnonzero(st.damaged)),
             "wrong_berries": tuple(int(i) for i in wrong),
             "stem_length_mm": float(np.mean(stems) * 1000.0) if stems.size else None,
+            "stem_in_spec": all(in_spec) if in_spec else None,
+            "stems_in_spec": sum(in_spec),
             "sim_time_s": float(world.sim_time),
             "targets": len(targets),
             "berries_picked": picked,

@@ -16,7 +16,14 @@ Dense reward, summed from these terms (each reported in ``info`` as
 * ``damage``     = -damage_weight x berries newly damaged this step;
 * ``time``       = -time_weight every step;
 * ``outcome``    = +success_weight on success, -failure_weight when a cut ends the
-  episode without success.
+  episode without success;
+* ``stem``       = -stem_weight x min(|stem_error| / 5 mm, 1) on the step the cut ends the
+  episode with the target cut: how far the stem left on it lies outside the scene's shippable
+  stem (``stem_spec_mm``, ``berry_env.sim.specs.StemSpec``); off by default (``stem_weight`` 0).
+
+``info["stem_in_spec"]`` says whether the target's stem is shippable (None before it is cut) and
+``info["stem_error_mm"]`` by how much it is off (0 inside the spec, negative when too short).
+``is_success`` does not look at the stem: a shippable pick is a success with ``stem_in_spec``.
 
 Sparse reward: ``outcome`` only, as 1.0 on success and 0.0 otherwise.
 """
@@ -30,15 +37,19 @@ import numpy as np
 
 from berry_env import portable_math as pm
 from berry_env.config import require_finite_numbers
+from berry_env.sim.specs import StemSpec
 from berry_env.tasks import PICK_TIME_LIMIT_S
 from berry_env.tasks.base import CUT_THRESHOLD, BerryTask
 from berry_env.tasks.rules import EpisodeState
 from berry_env.tasks.sequences import run_cut_sequence
 
 
-REWARD_TERMS = ("alignment", "swallow", "neighbours", "damage", "time", "outcome")
+REWARD_TERMS = ("alignment", "swallow", "neighbours", "damage", "time", "outcome", "stem")
 
 _ALIGN_SCALE = 0.020  # [m] distance at which the alignment penalty saturates
+STEM_ERROR_SCALE_MM = 5.0
+"""[mm] the stem error at which the ``stem`` penalty saturates: ours, the default spec's half-width
+(``StemSpec``: 10 +/- 5 mm), so a stem at the wrong end of the spec or beyond costs the full weight."""
 
 
 @dataclass(frozen=True)
@@ -50,6 +61,7 @@ class RewardWeights:
     time_weight: float = 0.005
     success_weight: float = 10.0
     failure_weight: float = 2.0
+    stem_weight: float = 0.0
 
     def __post_init__(self) -> None:
         require_finite_numbers(self.__dict__, "reward weight")
@@ -79,13 +91,24 @@ def inside_ring(world, i: int) -> bool:
     return bool(inside_ring_all(world)[i])
 
 
-def outcome(st: EpisodeState) -> dict:
+def stem_grade(stem: float | None, spec: StemSpec) -> tuple[bool | None, float | None]:
+    """(whether a cut stem of ``stem`` [m] is shippable, how far it lies outside ``spec`` [mm]:
+    0 inside, negative when too short); (None, None) for no stem (nothing cut)."""
+    if stem is None:
+        return None, None
+    error = spec.error(stem)
+    return error == 0.0, error * 1000.0
+
+
+def outcome(st: EpisodeState, stem_spec: StemSpec) -> dict:
     """The episode's outcome so far (the ``is_success``, ``target_cut``, ``target_in_container``,
-    ``damaged``, ``wrong_berries`` and ``stem_length_mm`` of ``info``), from its ``EpisodeState``."""
+    ``damaged``, ``wrong_berries``, ``stem_length_mm``, ``stem_in_spec`` and ``stem_error_mm`` of
+    ``info``), from its ``EpisodeState`` and the scene's shippable stem."""
     wrong = np.flatnonzero((st.cut | st.torn | st.in_container)[1:]) + 1  # berries other than the target
     target_cut = bool(st.cut[0])
     success = bool(target_cut and st.in_container[0] and not st.damaged.any() and wrong.size == 0)
     stem = float(st.stem_length_left[0]) * 1000.0 if target_cut else None  # None, not NaN: NaN != NaN
+    in_spec, error = stem_grade(float(st.stem_length_left[0]) if target_cut else None, stem_spec)
     return {
         "is_success": success,
         "target_cut": target_cut,
@@ -93,6 +116,8 @@ def outcome(st: EpisodeState) -> dict:
         "damaged": tuple(np.flatnonzero(st.damaged).tolist()),
         "wrong_berries": tuple(wrong.tolist()),
         "stem_length_mm": stem,
+        "stem_in_spec": in_spec,
+        "stem_error_mm": error,
     }
 
 
@@ -115,6 +140,8 @@ def step_reward(world, weights: RewardWeights, sparse: bool, newly_damaged: int,
     terms["time"] = -weights.time_weight
     if terminal:
         terms["outcome"] = weights.success_weight if result["is_success"] else -weights.failure_weight
+        if weights.stem_weight and result["target_cut"]:
+            terms["stem"] = -weights.stem_weight * min(abs(result["stem_error_mm"]) / STEM_ERROR_SCALE_MM, 1.0)
     return float(sum(terms.values())), terms
 
 
@@ -137,10 +164,10 @@ class PickTask(BerryTask):
             self.move(world, action, world.mount_spec.search_speed)
 
     def reset_info(self, world) -> dict:
-        return self._info(world, dict.fromkeys(REWARD_TERMS, 0.0), outcome(self.state))
+        return self._info(world, dict.fromkeys(REWARD_TERMS, 0.0), outcome(self.state, world.scene.stem_spec))
 
     def evaluate(self, world) -> tuple[float, bool, dict]:
-        result = outcome(self.state)
+        result = outcome(self.state, world.scene.stem_spec)
         damaged_now = len(result["damaged"])
         newly = damaged_now - self._last_damaged
         self._last_damaged = damaged_now
@@ -157,4 +184,5 @@ class PickTask(BerryTask):
         return info
 
 
-__all__ = ["REWARD_TERMS", "PickTask", "RewardWeights", "inside_ring", "inside_ring_all", "outcome", "step_reward"]
+__all__ = ["REWARD_TERMS", "STEM_ERROR_SCALE_MM", "PickTask", "RewardWeights", "inside_ring", "inside_ring_all", "outcome",
+           "stem_grade", "step_reward"]

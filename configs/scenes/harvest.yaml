@@ -32,3 +32,4 @@ diameter_occlusion_sigma_mm: 5.0
 container_capacity: 10            # paper, Sec. II: 7-12 berries depending on size
 bruise_force_n: 2.5               # see berry_env.sim.specs.DamageSpec
 drop_height_mm: 200               # see berry_env.sim.specs.DamageSpec
+stem_spec_mm: [5, 15]             # a shippable stem; see berry_env.sim.specs.StemSpec
