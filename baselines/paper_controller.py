@@ -16,6 +16,11 @@ upward, it centres on a fused estimate of the target's position instead of the f
 weighted mean of the detections so far, each weighted by (1 - its hidden fraction) ^
 ``camera_weight_power``, the older ones' weights cut by ``camera_forgetting`` at each new one
 (the alignment, the stem move and the cut are the paper's, on the IR sensors and the first look).
+With ``bottom_view=True`` as well it reads an ``obs_mode="cameras"`` observation and, while it
+searches upward with the fingers open, centres on the container camera's latest detection (the
+paper's bottom view, Fig. 11(b), looking up through the opened fingers) where it has one younger
+than ``BOTTOM_VIEW_MAX_AGE_S``; with ``stem_d_max: bottom_view`` its stem move takes D_max from that
+camera too (the policy ``baseline-cameras``).
 
 It follows stable-baselines3's ``predict`` interface, so one evaluator runs it
 exactly as it runs a trained agent; it is stateful per env (the phase), reset
@@ -33,7 +38,8 @@ import numpy as np
 
 from berry_env import portable_math as pm
 from berry_env.config import config_dir, load_yaml, require_finite_numbers
-from berry_env.observation import CAMERA, STATE, decode_camera, decode_container_camera, decode_observation
+from berry_env.observation import (CAMERA, CONTAINER_CAMERA, STATE, decode_camera, decode_container_camera,
+                                   decode_observation)
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import finger_angle, servo_angle_for_opening
 from berry_env.perception.ir_sensor import IRCalibration, IRSensorSpec
@@ -105,8 +111,9 @@ STEM_D_MAX_SOURCES = ("first_look", "bottom_view")
 """The values of ``ControllerConfig.stem_d_max``."""
 
 BOTTOM_VIEW_MAX_AGE_S = 0.5
-"""[s] the oldest container-camera detection the ``bottom_view`` stem move takes D_max from.  Ours:
-five of the camera's 10 Hz frames; the berry sits still in the fingers during the alignment."""
+"""[s] the oldest container-camera detection the controller uses (its aim while searching, with
+``bottom_view``; D_max for its stem move, with ``stem_d_max: bottom_view``).  Ours: five of the
+camera's 10 Hz frames, in which the search lifts the gripper 15 mm (``search_speed_m_s``)."""
 
 
 def detected_d_max(decoded: dict) -> float:
@@ -158,9 +165,13 @@ class PaperController:
         ir_spec: IRSensorSpec | None = None,
         calibration: IRCalibration | None = None,
         camera_stream: bool = False,
+        bottom_view: bool = False,
     ) -> None:
         self.config = config or ControllerConfig.load()
         self.camera_stream = bool(camera_stream)
+        self.bottom_view = bool(bottom_view)
+        if self.bottom_view and not self.camera_stream:
+            raise ValueError("PaperController(bottom_view=True) also needs camera_stream=True (obs_mode='cameras')")
         self.geometry = geometry
         self.ir_spec = ir_spec or IRSensorSpec()
         self.calibration = calibration or IRCalibration.device(self.ir_spec)
@@ -176,6 +187,9 @@ class PaperController:
         if self.camera_stream and obs.shape[-1] < CAMERA.stop:
             raise ValueError(f"PaperController(camera_stream=True) needs obs_mode='camera' observations "
                              f"({CAMERA.stop} values), got shape {obs.shape}")
+        if self.bottom_view and obs.shape[-1] < CONTAINER_CAMERA.stop:
+            raise ValueError(f"PaperController(bottom_view=True) needs obs_mode='cameras' observations "
+                             f"({CONTAINER_CAMERA.stop} values), got shape {obs.shape}")
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         n = batch.shape[0]
@@ -254,6 +268,8 @@ class PaperController:
             if servo_ready and pm.hypot(float(aim[0]), float(aim[1])) < mm(c.centre_tolerance_mm):
                 self._enter(st, Phase.SEARCH)
         elif st.phase == Phase.SEARCH:
+            if self.bottom_view:
+                aim = self._bottom_view_aim(obs, aim)
             v[:2] = np.clip(-aim[:2] * 4.0, -self.action_scale, self.action_scale)
             v[2] = c.search_speed_m_s
             est, dist, theta = self.sense(obs)
@@ -308,6 +324,14 @@ class PaperController:
         if st.aim_weight <= 0.0:
             return disp
         return disp - st.aim_sum / st.aim_weight
+
+    def _bottom_view_aim(self, obs: np.ndarray, aim: np.ndarray) -> np.ndarray:
+        """[m] gripper origin minus the container camera's latest detected shoulder centre, where
+        it has one younger than ``BOTTOM_VIEW_MAX_AGE_S``; else ``aim``."""
+        view = decode_container_camera(obs)
+        if view["hidden"] >= 1.0 or view["age"] > BOTTOM_VIEW_MAX_AGE_S:
+            return aim
+        return view["displacement"]
 
     def _stem_d_max(self, obs: np.ndarray, d_max: float) -> float:
         """[m] the D_max of the stem move (``stem_d_max``): ``d_max`` (the first look's), or the

@@ -546,14 +546,15 @@ def test_bench_reduced_writes_table_and_plot(tmp_path):
     assert [r["policy"] for r in without] == ["baseline"] * 3
     assert "oracle (privileged)" not in (tmp_path / "no_oracle" / "bench.md").read_text()
     assert "paired columns" not in (tmp_path / "no_oracle" / "bench.md").read_text()  # no paired column to explain
-    assert "vs baseline-camera" not in table  # no camera controller in the run, no column for it
-    # with the controller on the camera stream in the bench, the rows after it are compared with it too
-    camera = run(episodes=2, seed=2_000_000, workers=1, out=tmp_path / "camera", policies=["baseline-camera"])
-    assert [r["policy"] for r in camera] == ["baseline", "baseline-camera", "oracle (privileged)"] * 3
-    assert "vs baseline-camera, paired" in (tmp_path / "camera" / "bench.md").read_text()
+    assert "vs baseline-cameras" not in table  # no controller on both cameras in the run, no column for it
+    # with the controller on both cameras in the bench, the rows after it are compared with it too
+    camera = run(episodes=2, seed=2_000_000, workers=1, out=tmp_path / "camera", policies=["baseline-cameras"])
+    assert [r["policy"] for r in camera] == ["baseline", "baseline-cameras", "oracle (privileged)"] * 3
+    assert "vs baseline-cameras, paired" in (tmp_path / "camera" / "bench.md").read_text()
     for base, cam, oracle in zip(camera[::3], camera[1::3], camera[2::3]):
-        assert "vs_camera_baseline" not in base and "vs_camera_baseline" not in cam
-        c = oracle["vs_camera_baseline"]
+        assert "vs_cameras_baseline" not in base and "vs_cameras_baseline" not in cam
+        assert oracle["vs_baseline_shippable"]["key"] == "shippable_success"
+        c = oracle["vs_cameras_baseline"]
         wins = sum(e["damage_free_success"] for e in oracle["episodes_detail"])
         cam_wins = sum(e["damage_free_success"] for e in cam["episodes_detail"])
         assert c["only_policy"] - c["only_reference"] == wins - cam_wins

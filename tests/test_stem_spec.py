@@ -121,3 +121,34 @@ def test_the_bottom_view_hand_over_needs_the_container_camera():
             make_policy(student, env, handover="paper_bottom_view")
     finally:
         env.close()
+
+
+def test_the_controller_on_both_cameras_reads_the_bottom_view():
+    """``baseline-cameras`` runs on ``obs_mode="cameras"`` (its spec asks for it), searches centred
+    on the container camera's detection where it has a recent one, and moves its stem on that
+    camera's D_max; on another observation it is refused by name."""
+    from agents.inference.registry import resolve_policy
+    from berry_env.observation import CONTAINER_CAMERA, DISPLACEMENT_SCALE
+
+    spec = resolve_policy("baseline-cameras")
+    assert spec.env_kwargs == {"obs_mode": "cameras"}
+    env = gym.make("berry_env/PickDense-v0", obs_mode="cameras")
+    try:
+        ctl = make_policy("baseline-cameras", env)
+        assert ctl.bottom_view and ctl.camera_stream and ctl.config.stem_d_max == "bottom_view"
+        assert make_policy("baseline-cameras", env, controller_overrides={"stem_d_max": "first_look"}).config.stem_d_max \
+            == "first_look"
+        obs = np.zeros(CONTAINER_CAMERA.stop)
+        obs[CONTAINER_CAMERA["container_displacement"]] = np.array([0.004, -0.002, 0.03]) / DISPLACEMENT_SCALE
+        obs[CONTAINER_CAMERA["container_hidden"]] = 0.2
+        assert np.allclose(ctl._bottom_view_aim(obs, np.zeros(3)), [0.004, -0.002, 0.03])
+        obs[CONTAINER_CAMERA["container_age"]] = 1.0  # a second old: the aim it had
+        assert np.array_equal(ctl._bottom_view_aim(obs, np.ones(3)), np.ones(3))
+    finally:
+        env.close()
+    other = gym.make("berry_env/PickDense-v0", obs_mode="camera")
+    try:
+        with pytest.raises(ValueError, match="needs a Pick env with obs_mode='cameras'"):
+            make_policy("baseline-cameras", other)
+    finally:
+        other.close()

@@ -30,21 +30,24 @@ BENCH_SEED = 2_000_000
 PICK_ENVS = ("berry_env/PickIsolated-v0", "berry_env/PickCluster-v0", "berry_env/PickDense-v0")
 CAMERA_BASELINE = "baseline-camera"
 """The second controller row: the paper's controller re-targeting on the camera stream."""
+CAMERAS_BASELINE = "baseline-cameras"
+"""The third controller row: the paper's controller on both cameras, the student's sensors; every
+row after it is also paired with it."""
 ORACLE_ROW = "oracle (privileged)"
 """The bench's name for the oracle's rows: it reads the true poses of the target and its peduncle."""
 
 
 def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str | Path = "results/bench",
         policies: list[str] | None = None, oracle: bool = True, ray: str | None = None) -> list[dict]:
-    """Evaluate the baseline, ``policies`` (default: the controller on the camera stream and the
-    shipped SB3 zips) and, with
+    """Evaluate the baseline, ``policies`` (default: the controller on the camera stream, the
+    controller on both cameras and the shipped SB3 zips) and, with
     ``oracle``, the privileged oracle on every Pick env, seeds ``seed`` .. ``seed + episodes - 1``;
     write ``bench.md``, ``bench.json`` and ``bench.png`` under ``out`` and return the results.
     A policy may also be any name ``agents.inference.registry`` knows; an unknown one is a ValueError before
     anything runs.  With ``ray`` (a Ray address, ``"auto"`` or ``"local"``) the episodes run as Ray
     tasks on that cluster instead of ``workers`` processes: the same records."""
     if policies is None:
-        policies = [CAMERA_BASELINE, *shipped_policies()]
+        policies = [CAMERA_BASELINE, CAMERAS_BASELINE, *shipped_policies()]
     names = ["baseline"] + [str(p) for p in policies]
     names += ["oracle"] if oracle else []
     specs = [resolve_policy(name) for name in names]  # every name checked before anything runs
@@ -78,10 +81,10 @@ def _evaluate_all(specs: list[PolicySpec], episodes: int, seed: int, workers: in
                 r["vs_baseline"] = paired_comparison(r["episodes_detail"], baseline["episodes_detail"])
                 r["vs_baseline_shippable"] = paired_comparison(r["episodes_detail"], baseline["episodes_detail"],
                                                                key="shippable_success")
-            if name == CAMERA_BASELINE:
+            if name == CAMERAS_BASELINE:
                 camera = r
-            elif camera is not None and name != "baseline":  # and against the controller on the camera stream
-                r["vs_camera_baseline"] = paired_comparison(r["episodes_detail"], camera["episodes_detail"])
+            elif camera is not None and name != "baseline":  # and against the controller on both cameras
+                r["vs_cameras_baseline"] = paired_comparison(r["episodes_detail"], camera["episodes_detail"])
             results.append(r)
     return results
 
@@ -95,7 +98,7 @@ def _write(results, names, episodes, seed, workers, out, oracle, wall, ray) -> N
               f"and policy, seeds {seed}..{seed + episodes - 1} (held out from training), {wall:.0f} s wall time.\n\n")
     if len(names) > 1:  # the paired column is there
         header += ("The paired columns compare each policy with the controller (damage-free and shippable) and, "
-                   "after it, with the controller on the camera stream, `baseline-camera` (damage-free), episode "
+                   "after it, with the controller on both cameras, `baseline-cameras` (damage-free), episode "
                    "by episode: +episodes only it picked / -episodes only the other picked, and the exact McNemar "
                    "p-value of that split.  Shippable: damage-free with the target's stem within the scene's "
                    "`stem_spec_mm` (5-15 mm).\n\n")
@@ -219,5 +222,5 @@ def main(argv=None) -> int:
     return run_command(parser.parse_args(argv))
 
 
-__all__ = ["BENCH_SEED", "CAMERA_BASELINE", "ORACLE_ROW", "PICK_ENVS", "add_arguments", "check", "compare_rows", "main",
+__all__ = ["BENCH_SEED", "CAMERA_BASELINE", "CAMERAS_BASELINE", "ORACLE_ROW", "PICK_ENVS", "add_arguments", "check", "compare_rows", "main",
            "run", "run_command"]

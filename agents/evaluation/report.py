@@ -37,7 +37,7 @@ def format_paired(comparison: dict | None) -> str:
 
 def markdown_table(results: list[dict]) -> str:
     """The results as a Markdown table: with the paired columns where the results carry them
-    (``vs_baseline``, ``vs_baseline_shippable``, ``vs_camera_baseline``: ``berry bench``'s)."""
+    (``vs_baseline``, ``vs_baseline_shippable``, ``vs_cameras_baseline``: ``berry bench``'s)."""
 
     def fmt(stat, digits=1):
         return "-" if stat["mean"] is None else f"{stat['mean']:.{digits}f} +/- {stat['std']:.{digits}f}"
@@ -63,7 +63,7 @@ def markdown_table(results: list[dict]) -> str:
 
 PAIRED_COLUMNS = (("vs_baseline", "damage-free vs controller, paired"),
                   ("vs_baseline_shippable", "shippable vs controller, paired"),
-                  ("vs_camera_baseline", "damage-free vs baseline-camera, paired"))
+                  ("vs_cameras_baseline", "damage-free vs baseline-cameras, paired"))
 """The paired columns of :func:`markdown_table`: a result's key and the column's title."""
 
 

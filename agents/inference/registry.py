@@ -15,6 +15,9 @@ env kwargs it needs, a student's history and hand-over, a residual model's base)
 * ``baseline-camera``: the paper's controller re-targeting its approach on the platform camera's
   detection stream (``PaperController(camera_stream=True)``), on the env's ``obs_mode="camera"``,
   which its spec's ``env_kwargs`` ask for.  Option ``controller_overrides``.
+* ``baseline-cameras``: the same on both cameras (``obs_mode="cameras"``): its search centred on the
+  container camera's bottom view where it has a recent detection, its stem move on that camera's
+  D_max (``stem_d_max: bottom_view``).  Option ``controller_overrides``.
 * ``random``: uniform random actions.
 * ``oracle``: the privileged scripted reference (``baselines.oracle.OraclePolicy``), which reads
   the simulator's state.  Options (SI): ``stem_length``, ``margin``, ``hold_tolerance``,
@@ -67,12 +70,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from agents.inference.scripted import RandomPolicy, baseline_policy, camera_baseline_policy, oracle_policy
+from agents.inference.scripted import (RandomPolicy, baseline_policy, camera_baseline_policy, cameras_baseline_policy,
+                                       oracle_policy)
 
 PolicyFactory = Callable[..., object]
 """``factory(env, **options)`` -> an object with SB3's ``predict``."""
 
-BUILTIN_POLICIES = ("baseline", "baseline-camera", "random", "oracle")
+BUILTIN_POLICIES = ("baseline", "baseline-camera", "baseline-cameras", "random", "oracle")
 """The names that are always there, in the order :func:`policy_names` lists them first."""
 
 MODEL_SUFFIX = ".zip"
@@ -119,6 +123,7 @@ class PolicySpec:
 _FACTORIES: dict[str, PolicyFactory] = {
     "baseline": baseline_policy,
     "baseline-camera": camera_baseline_policy,
+    "baseline-cameras": cameras_baseline_policy,
     "random": RandomPolicy,
     "oracle": oracle_policy,
 }

@@ -1,6 +1,6 @@
 """The scripted policies that are always there by name: the paper's controller (``baseline``; on
 ``Harvest-v0`` the Harvest controller), the controller on the platform camera's stream
-(``baseline-camera``), uniform random actions (``random``) and the privileged oracle (``oracle``).
+(``baseline-camera``) and on both cameras (``baseline-cameras``), uniform random actions (``random``) and the privileged oracle (``oracle``).
 Each is a factory ``factory(env, **options)`` that ``agents.inference.registry`` names."""
 
 from __future__ import annotations
@@ -70,6 +70,25 @@ def camera_baseline_policy(env, controller_overrides: dict | None = None):
 camera_baseline_policy.env_kwargs = {"obs_mode": "camera"}
 
 
+def cameras_baseline_policy(env, controller_overrides: dict | None = None):
+    """The paper's controller on both cameras, for a Pick env with ``obs_mode="cameras"``: its
+    approach re-targeted on the platform camera's stream, its search centred on the container
+    camera's bottom view where it has a recent detection, its stem move on that camera's D_max
+    (``stem_d_max: bottom_view``, unless ``controller_overrides`` say otherwise)."""
+    from baselines import ControllerConfig, PaperController
+
+    inner = env.unwrapped
+    if getattr(inner, "obs_mode", None) != "cameras":
+        raise ValueError(f"policy 'baseline-cameras' needs a Pick env with obs_mode='cameras', got "
+                         f"obs_mode={getattr(inner, 'obs_mode', None)!r}")
+    config = ControllerConfig.load(**{"stem_d_max": "bottom_view", **(controller_overrides or {})})
+    return PaperController(config, geometry=inner.geometry, ir_spec=inner.ir_spec,
+                           calibration=inner.ir_sensors.calibration, camera_stream=True, bottom_view=True)
+
+
+cameras_baseline_policy.env_kwargs = {"obs_mode": "cameras"}
+
+
 def oracle_policy(env, stem_length: float | None = None, margin: float | None = None,
                   hold_tolerance: float | None = None, cut_tolerance: float | None = None,
                   realign_before_cut: bool | None = None, approach_on_first_look: bool | None = None,
@@ -86,4 +105,5 @@ def oracle_policy(env, stem_length: float | None = None, margin: float | None = 
     return OraclePolicy(env, **options)
 
 
-__all__ = ["HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy", "oracle_policy"]
+__all__ = ["HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy", "cameras_baseline_policy",
+           "oracle_policy"]
