@@ -533,10 +533,12 @@ def test_bench_reduced_writes_table_and_plot(tmp_path):
     assert "| berry_env/PickDense-v0 | baseline |" in table
     # the privileged oracle is a reference row, said to be one
     assert "| berry_env/PickDense-v0 | oracle (privileged) |" in table and "not a policy the device" in table
-    assert [r["policy"] for r in results] == ["baseline", "oracle (privileged)"] * 3
+    assert [r["policy"] for r in results] == ["baseline", "oracle (privileged)",
+                                              "oracle aimed by the cameras (privileged)"] * 3
+    assert [r["privileged"] for r in results] == [False, True, True] * 3
     # each policy row is compared with the controller's run on the same seeds, episode by episode
     assert "damage-free vs controller, paired" in table
-    for base, oracle in zip(results[::2], results[1::2]):
+    for base, oracle in zip(results[::3], results[1::3]):
         c = oracle["vs_baseline"]
         wins = sum(e["damage_free_success"] for e in oracle["episodes_detail"])
         base_wins = sum(e["damage_free_success"] for e in base["episodes_detail"])
@@ -549,9 +551,10 @@ def test_bench_reduced_writes_table_and_plot(tmp_path):
     assert "vs baseline-cameras" not in table  # no controller on both cameras in the run, no column for it
     # with the controller on both cameras in the bench, the rows after it are compared with it too
     camera = run(episodes=2, seed=2_000_000, workers=1, out=tmp_path / "camera", policies=["baseline-cameras"])
-    assert [r["policy"] for r in camera] == ["baseline", "baseline-cameras", "oracle (privileged)"] * 3
+    assert [r["policy"] for r in camera] == ["baseline", "baseline-cameras", "oracle (privileged)",
+                                             "oracle aimed by the cameras (privileged)"] * 3
     assert "vs baseline-cameras, paired" in (tmp_path / "camera" / "bench.md").read_text()
-    for base, cam, oracle in zip(camera[::3], camera[1::3], camera[2::3]):
+    for base, cam, oracle in zip(camera[::4], camera[1::4], camera[2::4]):
         assert "vs_cameras_baseline" not in base and "vs_cameras_baseline" not in cam
         assert oracle["vs_baseline_shippable"]["key"] == "shippable_success"
         c = oracle["vs_cameras_baseline"]

@@ -31,7 +31,8 @@ def test_builtin_names_and_what_they_build(pick_env):
     from baselines import PaperController
     from baselines.oracle import OraclePolicy
 
-    assert policy_names()[:5] == BUILTIN_POLICIES == ("baseline", "baseline-camera", "baseline-cameras", "random", "oracle")
+    assert policy_names()[:6] == BUILTIN_POLICIES == ("baseline", "baseline-camera", "baseline-cameras", "random", "oracle",
+                                                      "oracle-cameras")
     assert isinstance(make_policy("baseline", pick_env), PaperController)
     assert isinstance(make_policy("random", pick_env), RandomPolicy)
     assert isinstance(make_policy("oracle", pick_env), OraclePolicy)
@@ -116,7 +117,7 @@ def test_an_evaluation_reads_a_models_saved_config_once(monkeypatch):
 
 
 def test_unknown_names_name_the_value_and_the_choices(pick_env):
-    with pytest.raises(ValueError, match=r"unknown policy 'nope': choose one of \['baseline', 'baseline-camera', 'baseline-cameras', 'random', 'oracle'\]"):
+    with pytest.raises(ValueError, match=r"unknown policy 'nope': choose one of \['baseline', 'baseline-camera', 'baseline-cameras', 'random', 'oracle', 'oracle-cameras'\]"):
         make_policy("nope", pick_env)
     with pytest.raises(ValueError, match=r"unknown policy 'no/such/model.zip': no such model file; choose one of"):
         make_policy("no/such/model.zip", pick_env)

@@ -4,6 +4,8 @@ gives (``stem_in_spec``, ``stem_error_mm``), the reward's optional ``stem`` term
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -152,3 +154,19 @@ def test_the_controller_on_both_cameras_reads_the_bottom_view():
             make_policy("baseline-cameras", other)
     finally:
         other.close()
+
+
+def test_the_oracle_aimed_by_the_cameras_is_the_camera_students_teacher():
+    from agents.inference.registry import resolve_policy
+    from agents.inference.scripted import CAMERAS_ORACLE_OPTIONS
+    from agents.training.distill import load_config
+
+    assert resolve_policy("oracle-cameras").env_kwargs == {"obs_mode": "cameras"}
+    teacher = load_config(Path(__file__).resolve().parents[1] / "configs" / "distill" / "dagger_dense_cameras_aimed.yaml")
+    assert teacher["teacher"] == "oracle" and teacher["teacher_options"] == CAMERAS_ORACLE_OPTIONS
+    env = gym.make("berry_env/PickDense-v0", obs_mode="camera")
+    try:
+        with pytest.raises(ValueError, match="'oracle-cameras' needs a Pick env with obs_mode='cameras'"):
+            make_policy("oracle-cameras", env)
+    finally:
+        env.close()

@@ -35,6 +35,10 @@ CAMERAS_BASELINE = "baseline-cameras"
 row after it is also paired with it."""
 ORACLE_ROW = "oracle (privileged)"
 """The bench's name for the oracle's rows: it reads the true poses of the target and its peduncle."""
+CAMERAS_ORACLE_ROW = "oracle aimed by the cameras (privileged)"
+"""The bench's name for the rows of ``oracle-cameras``: the oracle knowing the target's position
+only as the two cameras report it (the camera student's teacher)."""
+ROW_NAMES = {"oracle": ORACLE_ROW, "oracle-cameras": CAMERAS_ORACLE_ROW}
 
 
 def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str | Path = "results/bench",
@@ -49,7 +53,7 @@ def run(episodes: int = 50, seed: int = BENCH_SEED, workers: int = 2, out: str |
     if policies is None:
         policies = [CAMERA_BASELINE, CAMERAS_BASELINE, *shipped_policies()]
     names = ["baseline"] + [str(p) for p in policies]
-    names += ["oracle"] if oracle else []
+    names += ["oracle", "oracle-cameras"] if oracle else []
     specs = [resolve_policy(name) for name in names]  # every name checked before anything runs
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -74,7 +78,8 @@ def _evaluate_all(specs: list[PolicySpec], episodes: int, seed: int, workers: in
         for spec in specs:
             name = spec.name
             r = evaluate(spec, env_id, episodes, seed, workers, progress=True, ray=ray)
-            r["policy"] = Path(name).stem if name.endswith(".zip") else ORACLE_ROW if name == "oracle" else name
+            r["policy"] = Path(name).stem if name.endswith(".zip") else ROW_NAMES.get(name, name)
+            r["privileged"] = name in ROW_NAMES or spec.env_kwargs.get("obs_mode") == "privileged"
             if name == "baseline":
                 baseline = r
             else:  # episode by episode against the controller's run on the same seeds
@@ -104,7 +109,9 @@ def _write(results, names, episodes, seed, workers, out, oracle, wall, ray) -> N
                    "`stem_spec_mm` (5-15 mm).\n\n")
     if oracle:
         header += (f"\"{ORACLE_ROW}\" is `baselines/oracle.py`, which reads the true poses of the target and its "
-                   "peduncle: a reference for what perfect perception reaches, not a policy the device could run.\n\n")
+                   "peduncle: a reference for what perfect perception reaches, not a policy the device could run; "
+                   f"\"{CAMERAS_ORACLE_ROW}\" is the same strategy knowing the target's position only as the two "
+                   "cameras report it (the camera student's teacher).  Hatched bars in the plot: privileged rows.\n\n")
     (out / "bench.md").write_text(header + table + "\n")
     (out / "bench.json").write_text(json.dumps({"command": command, "episodes": episodes, "seed": seed,
                                                 "policies": [_portable_name(n) for n in names], "oracle": oracle,
@@ -134,7 +141,7 @@ def check(reference: str | Path, workers: int = 2, ray: str | None = None) -> li
         raise ValueError(f"--check {str(reference)!r} is not a bench.json with per-episode records "
                          "(run berry bench to write one)")
     policies = [str(POLICY_DIR / p) if (POLICY_DIR / p).is_file() else p
-                for p in ref["policies"] if p not in ("baseline", "oracle")]
+                for p in ref["policies"] if p not in ("baseline", "oracle", "oracle-cameras")]
     with tempfile.TemporaryDirectory() as tmp:
         rows = run(ref["episodes"], ref["seed"], workers, tmp, policies, ref["oracle"], ray=ray)
     return compare_rows(json.loads(json.dumps(rows)), ref["rows"])
@@ -168,19 +175,19 @@ def _plot(results: list[dict], path: Path) -> None:
     envs = list(dict.fromkeys(r["env_id"] for r in results))
     pols = list(dict.fromkeys(r["policy"] for r in results))
     width = 0.8 / len(pols)
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = plt.subplots(figsize=(10, 3.4))
     for k, pol in enumerate(pols):
         rows = [next(r for r in results if r["env_id"] == e and r["policy"] == pol) for e in envs]
         vals = [r["damage_free_success_rate"] for r in rows]
         lo = [v - r["damage_free_success_ci95"][0] for v, r in zip(vals, rows)]
         hi = [r["damage_free_success_ci95"][1] - v for v, r in zip(vals, rows)]
         ax.bar(np.arange(len(envs)) + k * width, vals, width, yerr=[lo, hi], capsize=3, label=pol,
-               hatch="//" if pol == ORACLE_ROW else None)  # a reference, not a device policy
+               hatch="//" if rows[0].get("privileged") else None)  # a reference, not a device policy
     ax.set_xticks(np.arange(len(envs)) + width * (len(pols) - 1) / 2)
     ax.set_xticklabels([e.split("/")[1] for e in envs])
     ax.set_ylabel("damage-free success (95 % CI)")
     ax.set_ylim(0, 1.05)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the bars, not on them
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -194,9 +201,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--out", default="results/bench", help="the folder of bench.md, bench.json, bench.png")
     parser.add_argument("--policy", action="append", default=None,
                         help="a policy to bench beside the controller (repeatable): an SB3 zip or a registered name; "
-                             "default: baseline-camera and the shipped agents/policies/*.zip")
+                             "default: baseline-camera, baseline-cameras and the shipped agents/policies/*.zip")
     parser.add_argument("--no-oracle", action="store_true",
-                        help="leave out the privileged oracle's reference rows")
+                        help="leave out the privileged oracles' reference rows (oracle, oracle-cameras)")
     parser.add_argument("--check", metavar="BENCH_JSON", default=None,
                         help="run the bench that wrote this bench.json again and report every difference "
                              "(exit 1 if any): does this machine reproduce the committed table?")
@@ -222,5 +229,5 @@ def main(argv=None) -> int:
     return run_command(parser.parse_args(argv))
 
 
-__all__ = ["BENCH_SEED", "CAMERA_BASELINE", "CAMERAS_BASELINE", "ORACLE_ROW", "PICK_ENVS", "add_arguments", "check", "compare_rows", "main",
+__all__ = ["BENCH_SEED", "CAMERA_BASELINE", "CAMERAS_BASELINE", "CAMERAS_ORACLE_ROW", "ORACLE_ROW", "PICK_ENVS", "add_arguments", "check", "compare_rows", "main",
            "run", "run_command"]

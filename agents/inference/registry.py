@@ -22,6 +22,8 @@ env kwargs it needs, a student's history and hand-over, a residual model's base)
 * ``oracle``: the privileged scripted reference (``baselines.oracle.OraclePolicy``), which reads
   the simulator's state.  Options (SI): ``stem_length``, ``margin``, ``hold_tolerance``,
   ``cut_tolerance``, ...  (``agents.inference.scripted``).
+* ``oracle-cameras``: the oracle aimed where the two cameras put the target, with the camera
+  student's teacher's settings, on ``obs_mode="cameras"``: a privileged reference.
 
 Any other name that ends in ``.zip``, or names a file (``PATH`` or ``PATH.zip``), is a
 stable-baselines3 model: loaded as the algorithm that trained it and run through
@@ -71,12 +73,12 @@ from pathlib import Path
 from typing import Any
 
 from agents.inference.scripted import (RandomPolicy, baseline_policy, camera_baseline_policy, cameras_baseline_policy,
-                                       oracle_policy)
+                                       cameras_oracle_policy, oracle_policy)
 
 PolicyFactory = Callable[..., object]
 """``factory(env, **options)`` -> an object with SB3's ``predict``."""
 
-BUILTIN_POLICIES = ("baseline", "baseline-camera", "baseline-cameras", "random", "oracle")
+BUILTIN_POLICIES = ("baseline", "baseline-camera", "baseline-cameras", "random", "oracle", "oracle-cameras")
 """The names that are always there, in the order :func:`policy_names` lists them first."""
 
 MODEL_SUFFIX = ".zip"
@@ -126,6 +128,7 @@ _FACTORIES: dict[str, PolicyFactory] = {
     "baseline-cameras": cameras_baseline_policy,
     "random": RandomPolicy,
     "oracle": oracle_policy,
+    "oracle-cameras": cameras_oracle_policy,
 }
 
 

@@ -105,5 +105,23 @@ def oracle_policy(env, stem_length: float | None = None, margin: float | None = 
     return OraclePolicy(env, **options)
 
 
-__all__ = ["HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy", "cameras_baseline_policy",
-           "oracle_policy"]
+CAMERAS_ORACLE_OPTIONS = {"hold_tolerance": 0.010, "cut_tolerance": 0.004, "target_from": "cameras"}
+"""The options of ``oracle-cameras``: the camera student's teacher (``configs/distill/
+dagger_dense_cameras_aimed.yaml``'s ``teacher_options``), aimed where the two cameras put the target."""
+
+
+def cameras_oracle_policy(env):
+    """The oracle aimed by the cameras (``CAMERAS_ORACLE_OPTIONS``), on ``obs_mode="cameras"``: the
+    camera student's teacher, a privileged reference that knows the target's position only as the
+    cameras report it."""
+    if getattr(env.unwrapped, "obs_mode", None) != "cameras":
+        raise ValueError(f"policy 'oracle-cameras' needs a Pick env with obs_mode='cameras', got "
+                         f"obs_mode={getattr(env.unwrapped, 'obs_mode', None)!r}")
+    return oracle_policy(env, **CAMERAS_ORACLE_OPTIONS)
+
+
+cameras_oracle_policy.env_kwargs = {"obs_mode": "cameras"}
+
+
+__all__ = ["CAMERAS_ORACLE_OPTIONS", "HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy",
+           "cameras_baseline_policy", "cameras_oracle_policy", "oracle_policy"]
