@@ -113,19 +113,13 @@ def test_the_bottom_view_stem_move_takes_the_container_cameras_d_max():
         ControllerConfig.load(stem_d_max="above")
 
 
-def test_the_bottom_view_hand_over_needs_the_container_camera():
-    from pathlib import Path
-
+def test_the_bottom_view_hand_over_needs_the_container_camera(make_env):
     student = str(Path(__file__).resolve().parents[1] / "agents" / "policies" / "student_dense_cameras.zip")
-    env = gym.make("berry_env/PickDense-v0", obs_mode="camera")
-    try:
-        with pytest.raises(ValueError, match="needs the container camera"):
-            make_policy(student, env, handover="paper_bottom_view")
-    finally:
-        env.close()
+    with pytest.raises(ValueError, match="needs the container camera"):
+        make_policy(student, make_env("berry_env/PickDense-v0", obs_mode="camera"), handover="paper_bottom_view")
 
 
-def test_the_controller_on_both_cameras_reads_the_bottom_view():
+def test_the_controller_on_both_cameras_reads_the_bottom_view(make_env):
     """``baseline-cameras`` runs on ``obs_mode="cameras"`` (its spec asks for it), searches centred
     on the container camera's detection where it has a recent one, and moves its stem on that
     camera's D_max; on another observation it is refused by name."""
@@ -134,29 +128,22 @@ def test_the_controller_on_both_cameras_reads_the_bottom_view():
 
     spec = resolve_policy("baseline-cameras")
     assert spec.env_kwargs == {"obs_mode": "cameras"}
-    env = gym.make("berry_env/PickDense-v0", obs_mode="cameras")
-    try:
-        ctl = make_policy("baseline-cameras", env)
-        assert ctl.bottom_view and ctl.camera_stream and ctl.config.stem_d_max == "bottom_view"
-        assert make_policy("baseline-cameras", env, controller_overrides={"stem_d_max": "first_look"}).config.stem_d_max \
-            == "first_look"
-        obs = np.zeros(CONTAINER_CAMERA.stop)
-        obs[CONTAINER_CAMERA["container_displacement"]] = np.array([0.004, -0.002, 0.03]) / DISPLACEMENT_SCALE
-        obs[CONTAINER_CAMERA["container_hidden"]] = 0.2
-        assert np.allclose(ctl._bottom_view_aim(obs, np.zeros(3)), [0.004, -0.002, 0.03])
-        obs[CONTAINER_CAMERA["container_age"]] = 1.0  # a second old: the aim it had
-        assert np.array_equal(ctl._bottom_view_aim(obs, np.ones(3)), np.ones(3))
-    finally:
-        env.close()
-    other = gym.make("berry_env/PickDense-v0", obs_mode="camera")
-    try:
-        with pytest.raises(ValueError, match="needs a Pick env with obs_mode='cameras'"):
-            make_policy("baseline-cameras", other)
-    finally:
-        other.close()
+    env = make_env("berry_env/PickDense-v0", obs_mode="cameras")
+    ctl = make_policy("baseline-cameras", env)
+    assert ctl.bottom_view and ctl.camera_stream and ctl.config.stem_d_max == "bottom_view"
+    assert make_policy("baseline-cameras", env, controller_overrides={"stem_d_max": "first_look"}).config.stem_d_max \
+        == "first_look"
+    obs = np.zeros(CONTAINER_CAMERA.stop)
+    obs[CONTAINER_CAMERA["container_displacement"]] = np.array([0.004, -0.002, 0.03]) / DISPLACEMENT_SCALE
+    obs[CONTAINER_CAMERA["container_hidden"]] = 0.2
+    assert np.allclose(ctl._bottom_view_aim(obs, np.zeros(3)), [0.004, -0.002, 0.03])
+    obs[CONTAINER_CAMERA["container_age"]] = 1.0  # a second old: the aim it had
+    assert np.array_equal(ctl._bottom_view_aim(obs, np.ones(3)), np.ones(3))
+    with pytest.raises(ValueError, match="needs a Pick env with obs_mode='cameras'"):
+        make_policy("baseline-cameras", make_env("berry_env/PickDense-v0", obs_mode="camera"))
 
 
-def test_the_oracle_aimed_by_the_cameras_is_the_camera_students_teacher():
+def test_the_oracle_aimed_by_the_cameras_is_the_camera_students_teacher(make_env):
     from agents.inference.registry import resolve_policy
     from agents.inference.scripted import CAMERAS_ORACLE_OPTIONS
     from agents.training.distill import load_config
@@ -164,9 +151,5 @@ def test_the_oracle_aimed_by_the_cameras_is_the_camera_students_teacher():
     assert resolve_policy("oracle-cameras").env_kwargs == {"obs_mode": "cameras"}
     teacher = load_config(Path(__file__).resolve().parents[1] / "configs" / "distill" / "dagger_dense_cameras_aimed.yaml")
     assert teacher["teacher"] == "oracle" and teacher["teacher_options"] == CAMERAS_ORACLE_OPTIONS
-    env = gym.make("berry_env/PickDense-v0", obs_mode="camera")
-    try:
-        with pytest.raises(ValueError, match="'oracle-cameras' needs a Pick env with obs_mode='cameras'"):
-            make_policy("oracle-cameras", env)
-    finally:
-        env.close()
+    with pytest.raises(ValueError, match="'oracle-cameras' needs a Pick env with obs_mode='cameras'"):
+        make_policy("oracle-cameras", make_env("berry_env/PickDense-v0", obs_mode="camera"))

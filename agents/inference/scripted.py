@@ -6,6 +6,13 @@ Each is a factory ``factory(env, **options)`` that ``agents.inference.registry``
 from __future__ import annotations
 
 
+def require_obs_mode(env, policy: str, mode: str) -> None:
+    """ValueError naming ``policy`` and both modes unless ``env`` is a Pick env on ``obs_mode=mode``."""
+    have = getattr(env.unwrapped, "obs_mode", None)
+    if have != mode:
+        raise ValueError(f"policy {policy!r} needs a Pick env with obs_mode={mode!r}, got obs_mode={have!r}")
+
+
 class RandomPolicy:
     """Uniform random actions from the env's action space, seeded per episode."""
 
@@ -60,9 +67,7 @@ def camera_baseline_policy(env, controller_overrides: dict | None = None):
     from baselines import ControllerConfig, PaperController
 
     inner = env.unwrapped
-    if getattr(inner, "obs_mode", None) != "camera":
-        raise ValueError(f"policy 'baseline-camera' needs a Pick env with obs_mode='camera', got "
-                         f"obs_mode={getattr(inner, 'obs_mode', None)!r}")
+    require_obs_mode(env, "baseline-camera", "camera")
     return PaperController(ControllerConfig.load(**(controller_overrides or {})), geometry=inner.geometry,
                            ir_spec=inner.ir_spec, calibration=inner.ir_sensors.calibration, camera_stream=True)
 
@@ -78,9 +83,7 @@ def cameras_baseline_policy(env, controller_overrides: dict | None = None):
     from baselines import ControllerConfig, PaperController
 
     inner = env.unwrapped
-    if getattr(inner, "obs_mode", None) != "cameras":
-        raise ValueError(f"policy 'baseline-cameras' needs a Pick env with obs_mode='cameras', got "
-                         f"obs_mode={getattr(inner, 'obs_mode', None)!r}")
+    require_obs_mode(env, "baseline-cameras", "cameras")
     config = ControllerConfig.load(**{"stem_d_max": "bottom_view", **(controller_overrides or {})})
     return PaperController(config, geometry=inner.geometry, ir_spec=inner.ir_spec,
                            calibration=inner.ir_sensors.calibration, camera_stream=True, bottom_view=True)
@@ -114,14 +117,12 @@ def cameras_oracle_policy(env):
     """The oracle aimed by the cameras (``CAMERAS_ORACLE_OPTIONS``), on ``obs_mode="cameras"``: the
     camera student's teacher, a privileged reference that knows the target's position only as the
     cameras report it."""
-    if getattr(env.unwrapped, "obs_mode", None) != "cameras":
-        raise ValueError(f"policy 'oracle-cameras' needs a Pick env with obs_mode='cameras', got "
-                         f"obs_mode={getattr(env.unwrapped, 'obs_mode', None)!r}")
+    require_obs_mode(env, "oracle-cameras", "cameras")
     return oracle_policy(env, **CAMERAS_ORACLE_OPTIONS)
 
 
 cameras_oracle_policy.env_kwargs = {"obs_mode": "cameras"}
 
 
-__all__ = ["CAMERAS_ORACLE_OPTIONS", "HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy",
+__all__ = ["CAMERAS_ORACLE_OPTIONS", "require_obs_mode", "HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy",
            "cameras_baseline_policy", "cameras_oracle_policy", "oracle_policy"]

@@ -31,8 +31,7 @@ import numpy as np
 from berry_env import portable_math as pm
 from berry_env.sim.bullet import pybullet
 from berry_env.sim.gripper_body import GripperBody
-from berry_env.sim.plant import (berry_bounding_radius, berry_scaling, create_berry_body, create_leaf_body,
-                                 leaf_bounding_radius, leaf_scaling, park_position)
+from berry_env.sim.plant import berry_scaling, create_berry_body, create_leaf_body, leaf_scaling, park_position
 
 
 class SightWorld:
@@ -122,22 +121,13 @@ class SightWorld:
             pass
 
 
-def _bounding_sizes(world) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """[m] every berry's length and bounding radius and every leaf's bounding radius, for the
-    scene ``world`` holds (computed once per scene, kept on the world)."""
-    if getattr(world, "_bounding_scene", None) is not world.scene:
-        world._bounding = (np.array([b.spec.shape.length for b in world.berries]),
-                           np.array([berry_bounding_radius(b.spec) for b in world.berries]),
-                           np.array([leaf_bounding_radius(lf.size, world.materials) for lf in world.scene.leaves]))
-        world._bounding_scene = world.scene
-    return world._bounding
-
-
 def count_blocked_lines(world, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool,
-                        leave_filters: bool = False) -> int:
+                        bounding: tuple, filters: dict, sight: SightWorld | None = None) -> int:
     """How many of the sight lines from ``cam`` [m] to ``pts`` [m] (points inside berry ``index``,
     halfway to its axis; ``berry_env.perception.camera.sight_lines``) are blocked by another body
-    of the ``BerryWorld`` ``world`` (the gripper too, if ``gripper_placed``).
+    of the ``BerryWorld`` ``world`` (the gripper too, if ``gripper_placed``).  ``bounding``: every
+    berry's length and bounding radius and every leaf's bounding radius [m]; ``filters``: each
+    pooled body's own collision (group, mask).
 
     No body overlaps the target, so a line is blocked exactly when it meets a body other than
     the target.  Only the lines that pass through some other fruit's or leaf's bounding sphere
@@ -147,12 +137,12 @@ def count_blocked_lines(world, index: int, cam: np.ndarray, pts: np.ndarray, gri
     are left out of the test by their collision filter group for these rays.  Ground and gutter
     are never in the way.
 
-    ``leave_filters``: change no body's collision filter, and count a line as blocked when the
-    first body it meets is not the target.  A filter change takes the body out of Bullet's
+    With ``sight`` (the world's ``SightWorld``): change no body's collision filter, and count a line
+    as blocked when the first body it meets is not the target.  A filter change takes the body out of Bullet's
     collision world and puts it back, which drops its contact points (and the solver's warm
     start with them) and reorders the solver's work: the physics that follows differs in its
     last bits.  Detections during an episode (the camera stream) use this, so looking does
-    not change what happens.  The lines are then cast in the world's ``SightWorld``, a copy of
+    not change what happens.  The lines are then cast in ``sight``, a copy of
     the gripper and the body pools kept in a Bullet client of its own with a dynamic-AABB-tree
     broadphase (see the module docstring): the physics world's simple broadphase runs every
     ray's narrow phase against every body whatever the ray's mask (``python
@@ -161,14 +151,14 @@ def count_blocked_lines(world, index: int, cam: np.ndarray, pts: np.ndarray, gri
     or nothing (a clear line either way)."""
     # imported here: berry_env.sim.world imports this module
     from berry_env.sim.world import COLLIDE_ALL, COLLIDE_DEFAULT, COLLIDE_FRUIT, COLLIDE_LEAF
-    if leave_filters:
-        return world._sight_world().count_first_hits_not_target(
+    if sight is not None:
+        return sight.count_first_hits_not_target(
             index, cam, pts, COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_placed else 0))
     c = world.client
     calyx, axis, _ = world.fruit_states()
     others = [i for i in range(len(world.berries)) if i != index]
     uids = [world.berries[i].uid for i in others] + [uid for uid, _ in world.leaves]
-    lengths, berry_radii, leaf_radii = _bounding_sizes(world)
+    lengths, berry_radii, leaf_radii = bounding
     centres = [calyx[others] + axis[others] * (lengths[others] / 2.0)[:, None]] if others else []
     if world.leaves:
         centres.append(np.array([c.getBasePositionAndOrientation(uid)[0] for uid, _ in world.leaves]))
@@ -197,7 +187,6 @@ def count_blocked_lines(world, index: int, cam: np.ndarray, pts: np.ndarray, gri
     left_out = [world.berries[index].uid] + [u for u, needed in zip(uids, meets.any(axis=0)) if not needed]
     mask = COLLIDE_FRUIT | COLLIDE_LEAF | (COLLIDE_DEFAULT if gripper_in_way else 0)
     n = int(rays.sum())
-    filters = world._filters
     try:
         for uid in left_out:
             c.setCollisionFilterGroupMask(uid, -1, 0, COLLIDE_ALL)

@@ -34,7 +34,8 @@ from berry_env.gripper.geometry import GripperGeometry
 from berry_env.sim.gripper_body import BODY_LINK, FINGER_LINKS, MOUNT_JOINTS, TRAPDOOR_LINK, GripperBody
 from berry_env.sim.sight_world import SightWorld, count_blocked_lines
 from berry_env.sim.plant import (
-    REFERENCE_DIAMETER, BerryBody, create_berry_body, create_leaf_body, park, place_berry, place_leaf,
+    REFERENCE_DIAMETER, BerryBody, berry_bounding_radius, create_berry_body, create_leaf_body, leaf_bounding_radius,
+    park, place_berry, place_leaf,
 )
 from berry_env.sim.render_mirror import RenderMirror
 from berry_env.sim.scene import GUTTER_DEPTH, GUTTER_UNDERSIDE, GUTTER_WIDTH, SceneSpec
@@ -403,12 +404,24 @@ class BerryWorld:
         (lx, ly, depth) = PUNNET_SIZE
         return bool(abs(rel[0]) < lx / 2 and abs(rel[1]) < ly / 2 and -0.005 < rel[2] < depth + 0.02)
 
+    def _bounding_sizes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """[m] every berry's length and bounding radius and every leaf's bounding radius, for the
+        scene the world holds (computed once per scene)."""
+        if getattr(self, "_bounding_scene", None) is not self.scene:
+            self._bounding = (np.array([b.spec.shape.length for b in self.berries]),
+                              np.array([berry_bounding_radius(b.spec) for b in self.berries]),
+                              np.array([leaf_bounding_radius(lf.size, self.materials) for lf in self.scene.leaves]))
+            self._bounding_scene = self.scene
+        return self._bounding
+
     def count_blocked_lines(self, index: int, cam: np.ndarray, pts: np.ndarray, gripper_placed: bool,
                             leave_filters: bool = False) -> int:
         """How many of the sight lines from ``cam`` [m] to ``pts`` [m] (points inside berry ``index``)
         another body blocks, the gripper too if ``gripper_placed``; with ``leave_filters`` no
-        body's collision filter changes (``berry_env.sim.sight_world.count_blocked_lines``)."""
-        return count_blocked_lines(self, index, cam, pts, gripper_placed, leave_filters)
+        body's collision filter changes, the lines cast in the sight world
+        (``berry_env.sim.sight_world.count_blocked_lines``)."""
+        return count_blocked_lines(self, index, cam, pts, gripper_placed, self._bounding_sizes(), self._filters,
+                                   self._sight_world() if leave_filters else None)
 
     @property
     def sight_client(self):
