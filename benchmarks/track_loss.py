@@ -1,12 +1,16 @@
 """How often the realistic camera model's tracker loses its target: the camera streams' images
 without a report, those in which the target was detected outside the tracker's gate, and the
 episodes whose container stream ends with a stale report, under the realistic model, with every
-part of ``camera_ablation.py`` off, and with that and a 200 mm gate.
+part of ``camera_ablation.py`` off, and with that and a 200 mm gate; with ``--tracker``, under
+the realistic model with the tracker's gate fixed and with other coasting gates and track gains
+(``TRACKER_SETTINGS``: the experiment behind ``CameraModelSpec.gate_growth``, ``.gate_max`` and
+``.track_gain``).
 
     python benchmarks/track_loss.py [--policy oracle-cameras] [--env ID] [--episodes 30] [--seed 3000000]
-                                    [--json out.json]
+                                    [--tracker] [--json out.json]
 
-For each setting, over the episodes (one process, seeds ``seed ..``): damage-free success; each
+For each setting, over the episodes (one process, seeds ``seed ..``): damage-free success, and
+paired with the first row's episodes (the exact McNemar test); each
 stream's share of images that gave no report (``CameraStream.dropped / images``: the target
 hidden above ``max_hidden``, missed, or no detection within the gate of the track); its share of
 images in which the target was detected farther than the gate from the track
@@ -40,6 +44,22 @@ SETTINGS = {name: ABLATIONS[name] for name in ("realistic (default)", "every par
                                                "every part above off, gate 200 mm")}
 """The rows: ``camera_ablation.ABLATIONS``' realistic model, every part off, and that with a 200 mm gate."""
 
+_COASTING = {"camera_gate_growth_mm_s": 100.0}
+TRACKER_SETTINGS = {
+    "realistic (default): gate fixed at 20 mm": {},
+    "coasting gate, 100 mm/s to 35 mm": {**_COASTING, "camera_gate_max_mm": 35.0},
+    "coasting gate, 100 mm/s to 50 mm": {**_COASTING, "camera_gate_max_mm": 50.0},
+    "coasting gate, 100 mm/s to 80 mm": {**_COASTING, "camera_gate_max_mm": 80.0},
+    "coasting gate, 50 mm/s to 35 mm": {"camera_gate_growth_mm_s": 50.0, "camera_gate_max_mm": 35.0},
+    "coasting gate, 200 mm/s to 35 mm": {"camera_gate_growth_mm_s": 200.0, "camera_gate_max_mm": 35.0},
+    "track gain 0.5": {"camera_track_gain": 0.5},
+    "track gain 0.5, coasting gate, 100 mm/s to 35 mm": {"camera_track_gain": 0.5, **_COASTING,
+                                                          "camera_gate_max_mm": 35.0},
+}
+"""``--tracker``'s rows: the realistic model's tracker as it is (its gate fixed), with a gate
+that widens while no detection is reported (``camera_gate_growth_mm_s`` up to
+``camera_gate_max_mm``), and with a fixed-gain track (``camera_track_gain``)."""
+
 
 def stream_state(stream, sim_time: float) -> tuple[int, int, int, bool]:
     """(images, images without a report, images with the target detected outside the gate, stale
@@ -58,10 +78,10 @@ def run_setting(policy: str, env_id: str, seeds: list[int], kwargs: dict) -> dic
     u = env.unwrapped
     try:
         agent = build_policy(spec, env)
-        picks = 0
+        episodes = []
         totals = {"platform": [0, 0, 0, 0], "container": [0, 0, 0, 0]}
         for s in seeds:
-            picks += run_episode(env, agent, s)["damage_free_success"]
+            episodes.append({"seed": s, "damage_free_success": bool(run_episode(env, agent, s)["damage_free_success"])})
             for name, stream in (("platform", u.camera_stream), ("container", u.container_stream)):
                 if stream is None:
                     continue
@@ -70,7 +90,8 @@ def run_setting(policy: str, env_id: str, seeds: list[int], kwargs: dict) -> dic
                     t[k] += value
     finally:
         env.close()
-    row = {"damage_free_success_rate": picks / len(seeds)}
+    row = {"damage_free_success_rate": sum(e["damage_free_success"] for e in episodes) / len(seeds),
+           "episodes_detail": episodes}
     for name, (images, dropped, outside, stale) in totals.items():
         row[f"{name}_images"] = images
         row[f"{name}_no_report_share"] = dropped / images if images else None
@@ -85,11 +106,15 @@ def share(x: float | None) -> str:
 
 
 def main(argv=None) -> int:
+    from agents.evaluation.report import format_paired, paired_comparison
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--policy", default="oracle-cameras", help="a registered policy or an SB3 zip on the cameras")
     parser.add_argument("--env", default="berry_env/PickDense-v0")
     parser.add_argument("--episodes", type=int, default=30)
     parser.add_argument("--seed", type=int, default=3_000_000, help="the first seed (default: the validation seeds)")
+    parser.add_argument("--tracker", action="store_true",
+                        help="the tracker's rows (TRACKER_SETTINGS) instead of the camera model's parts")
     parser.add_argument("--json", default=None, help="write the rows to this JSON file")
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -97,14 +122,15 @@ def main(argv=None) -> int:
     seeds = list(range(args.seed, args.seed + args.episodes))
     t0 = time.time()
     print(f"{args.policy} on {args.env}, {args.episodes} episodes from seed {args.seed}\n")
-    print("| setting | damage-free | platform: images without a report | platform: target outside the gate "
+    print("| setting | damage-free | vs the first row, paired | platform: images without a report | platform: target outside the gate "
           "| container: images without a report | container: target outside the gate | container: episodes ending stale |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     rows = []
-    for name, kwargs in SETTINGS.items():
+    for name, kwargs in (TRACKER_SETTINGS if args.tracker else SETTINGS).items():
         r = run_setting(args.policy, args.env, seeds, kwargs)
-        rows.append({"setting": name, "env_kwargs": kwargs, **r})
-        print(f"| {name} | {100 * r['damage_free_success_rate']:.0f} % | {share(r['platform_no_report_share'])} | "
+        paired = paired_comparison(r["episodes_detail"], rows[0]["episodes_detail"]) if rows else None
+        rows.append({"setting": name, "env_kwargs": kwargs, **r, "vs_first_row": paired})
+        print(f"| {name} | {100 * r['damage_free_success_rate']:.0f} % | {format_paired(paired)} | {share(r['platform_no_report_share'])} | "
               f"{share(r['platform_outside_gate_share'])} | {share(r['container_no_report_share'])} | "
               f"{share(r['container_outside_gate_share'])} | {share(r['container_stale_episode_share'])} |", flush=True)
     print(f"\n{time.time() - t0:.0f} s")

@@ -21,6 +21,9 @@ container_camera_offset_sigma_mm: 0.5  # [mm] per axis, the container camera's m
 camera_miss_rate: 0.046            # [-] a berry in view undetected in an image (Yu et al. 2019: recall 95.41 %)
 camera_false_positive_rate: 0.044  # [-] a false detection in an image (Yu et al. 2019: precision 95.78 %)
 camera_gate_mm: 20.0               # [mm] the tracker reports the detection nearest its track within this
+camera_track_gain: 1.0             # [-] share of the way from the track to a report that the track moves
+camera_gate_growth_mm_s: 0.0       # [mm/s] how fast the gate widens while no detection is reported (0: a fixed gate)
+camera_gate_max_mm: 35.0           # [mm] the widest a widening gate grows
 camera_score_sigma: 0.1            # [-] std of the detector score around 1 - hidden fraction
 arm_sigma_mm: 1.0                  # [mm] per axis, the arm's reported position minus its true one (drawn per episode)
 camera_neighbour_candidates: true  # ripe neighbours near the track are candidates (identity errors); false: an ablation switch

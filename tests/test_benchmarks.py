@@ -265,3 +265,17 @@ def test_track_loss_counts_the_streams_reports_for_each_setting(tmp_path):
     assert rows[0]["damage_free_success_rate"] == evaluate("oracle-cameras", "berry_env/PickDense-v0", 2,
                                                            3_000_000)["damage_free_success_rate"]
     assert "| realistic (default) |" in text
+
+
+@pytest.mark.slow
+def test_track_loss_tracker_rows_pair_each_tracker_with_the_default(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from track_loss import TRACKER_SETTINGS
+
+    text, figures = _run("track_loss.py", "--tracker", "--episodes", "2", tmp_path=tmp_path)
+    rows = figures["rows"]
+    assert [r["setting"] for r in rows] == list(TRACKER_SETTINGS)
+    assert rows[0]["env_kwargs"] == {} and rows[0]["vs_first_row"] is None
+    assert all(set(r["vs_first_row"]) == {"key", "only_policy", "only_reference", "p_value"} for r in rows[1:])
+    assert all(len(r["episodes_detail"]) == 2 for r in rows)
+    assert "| coasting gate, 100 mm/s to 35 mm |" in text

@@ -92,13 +92,42 @@ def _swaps(env_id: str, episodes: int, steps: int = 40, **kwargs) -> tuple[int, 
     return t["swaps"], t["images"]
 
 
+FIXED_GATE = {"camera_gate_growth_mm_s": 0.0}
+"""The tracker's gate held at ``camera_gate_mm`` (no coasting growth)."""
+
+
 def test_identity_swaps_happen_where_neighbours_are_near_and_never_in_pick_isolated():
     isolated, _ = _swaps("berry_env/PickIsolated-v0", 12)
     assert isolated == 0
-    near, near_images = _swaps("berry_env/PickDense-v0", 12, neighbour_distance_mm=[16, 26])
-    far, far_images = _swaps("berry_env/PickDense-v0", 12, neighbour_distance_mm=[40, 50])
+    # with the gate fixed, a neighbour takes the track where it overlaps the target
+    near, near_images = _swaps("berry_env/PickDense-v0", 12, neighbour_distance_mm=[16, 26], **FIXED_GATE)
+    far, far_images = _swaps("berry_env/PickDense-v0", 12, neighbour_distance_mm=[40, 50], **FIXED_GATE)
     assert near > 0
     assert near / near_images > 2 * far / far_images, (near, near_images, far, far_images)
+
+
+def test_the_coasting_gate_widens_without_a_report_up_to_its_cap():
+    spec = CameraModelSpec(gate=0.02, gate_growth=0.1, gate_max=0.035)
+    assert spec.coasting_gate(0.0) == 0.02
+    assert spec.coasting_gate(0.1) == pytest.approx(0.03)
+    assert spec.coasting_gate(5.0) == 0.035
+    assert CameraModelSpec(gate=0.05, gate_growth=0.1, gate_max=0.035).coasting_gate(1.0) == 0.05  # never below the gate
+    assert CameraModelSpec(gate_growth=0.0).coasting_gate(9.0) == 0.02
+    for bad in ({"gate_growth": -1.0}, {"gate_max": float("nan")}, {"track_gain": 0.0}, {"track_gain": 1.5}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            CameraModelSpec(**bad)
+
+
+def test_a_widening_gate_lets_a_coasting_track_take_neighbours_farther_off():
+    """Neighbours 40-50 mm off rarely take a fixed gate's track; a gate that widens while no
+    detection is reported (up to 50 mm) reaches them, and with it fewer images go unreported."""
+    counters = ("swaps", "dropped")
+    scene = {"neighbour_distance_mm": [40, 50]}
+    fixed = _stream_totals("berry_env/PickDense-v0", 12, counters, **scene, **FIXED_GATE)
+    widening = _stream_totals("berry_env/PickDense-v0", 12, counters, **scene, camera_gate_growth_mm_s=100.0,
+                              camera_gate_max_mm=50.0)
+    assert widening["swaps"] > 3 * max(fixed["swaps"], 1), (fixed, widening)
+    assert widening["dropped"] < fixed["dropped"], (fixed, widening)
 
 
 def test_no_swaps_under_the_ideal_model():
@@ -202,7 +231,8 @@ def test_the_streams_count_the_targets_detections_outside_the_gate():
     """``target_outside_gate`` (simulator truth for diagnosis): none under the ideal model, some with
     a 1 mm gate, which the target's own error leaves most of the time, and fewer with the default."""
     counts = {}
-    for name, kwargs in (("ideal", {"camera_model": "ideal"}), ("tight", {"camera_gate_mm": 1.0}), ("default", {})):
+    for name, kwargs in (("ideal", {"camera_model": "ideal"}), ("tight", {"camera_gate_mm": 1.0, **FIXED_GATE}),
+                         ("default", {})):
         t = _stream_totals("berry_env/PickDense-v0", 3, ("target_outside_gate",), 30, **kwargs)
         assert t["images"] > 0
         counts[name] = t["target_outside_gate"]

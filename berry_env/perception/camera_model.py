@@ -18,12 +18,15 @@ target's exact hidden fraction, and the mount's position is exact.
    (``CANDIDATE_REACH`` beyond the gate) and in view (hidden at most ``max_hidden``) is a
    candidate, detected with probability ``1 - miss_rate``, with its own error; a false
    detection joins them with probability ``false_positive_rate``; the stream reports the
-   detection nearest its track (its last report; the first look before the first) within
-   ``gate``, and none if none lies within it.  So a ripe neighbour is reported in the target's
-   place when its detection lies nearer the track than the target's: the more it overlaps the
-   target (the nearer their centres in the image) and the more the target is hidden (missed,
-   or detected with a larger error), the likelier (``neighbour_candidates=False`` leaves the
-   neighbours out, an ablation switch);
+   detection nearest its track (its last report, or a share ``track_gain`` of the way to it;
+   the first look before the first) within
+   ``gate``, and none if none lies within it (with ``gate_growth`` above 0 the gate widens
+   while no detection is reported, up to ``gate_max``; by default it is fixed).  So a
+   ripe neighbour is reported in the target's place when its detection lies nearer the track
+   than the target's: the more it overlaps the target (the nearer their centres in the image)
+   and the more the target is hidden (missed, or detected with a larger error), the likelier
+   (under a widening gate, also one farther off while the track coasts;
+   ``neighbour_candidates=False`` leaves the neighbours out, an ablation switch);
 3. *a detector score* instead of the exact hidden fraction: ``1 - hidden + score_sigma x n``,
    clipped to [0, 1]; the observation's hidden slot carries ``1 - score``;
 4. *the arm's error*: the mount's reported position is its true position plus a per-episode
@@ -107,6 +110,31 @@ class CameraModelSpec:
     detection farther from the track is taken for another berry, and a berry pushed by the
     gripper moves less than this between two images (0.1-0.2 s)."""
 
+    track_gain: float = 1.0
+    """[-] the share of the way from the track to a reported detection that the tracker's track
+    moves (a fixed-gain filter); 1, the default: the track is the last report.  Ours: 0.5 (about
+    a Kalman filter's steady-state gain for a berry that moves some 5 mm an image, seen with some
+    6 mm of error) kept the track no better: the teacher (``oracle-cameras``) picked 58 % of 150
+    PickDense validation episodes with it, 61 % without (+6 / -11, p = 0.33), and its container
+    stream ended 39 % of them out of date, 37 % without (``python benchmarks/track_loss.py
+    --tracker --episodes 150``, seeds 3,000,000-3,000,149; ``results/camera_ablation/tracker.md``)."""
+
+    gate_growth: float = 0.0
+    """[m/s] how fast the gate widens while the track coasts (no report since its last update):
+    ``gate + gate_growth x t`` after ``t`` [s] without one, at most ``gate_max``, back to
+    ``gate`` at the next report, so that a track that lost its berry may find it again.  Ours:
+    0, a fixed gate.  A coasting gate at the mount's search speed (0.1 m/s, the fastest the
+    gripper pushes a berry) up to 35 mm ended 20 % of the teacher's episodes with its container
+    stream out of date, against 37 % with the gate fixed, but the teacher picked 65 % of them
+    against 61 % (+17 / -11, p = 0.34; up to 50 and 80 mm 63 and 67 %, at 50 and 200 mm/s 61 and
+    62 %, none significant; the episodes and command as ``track_gain``'s); and a widening gate
+    lets a coasting track take a neighbour farther off (``tests/test_camera_model.py``)."""
+
+    gate_max: float = 0.035
+    """[m] the widest a coasting gate grows (the gate itself, where that is wider).  Ours: 35 mm,
+    a little more than a mean ripe shoulder diameter (31 mm), so that a coasting track reaches
+    about as far as a touching neighbour's centre; only in use with ``gate_growth`` above 0."""
+
     score_sigma: float = 0.1
     """[-] std of the detector score around 1 - hidden fraction.  Ours: a Mask R-CNN score is
     not a calibrated visibility; 0.1 lets two berries a quarter hidden apart (0.25) be told
@@ -128,11 +156,15 @@ class CameraModelSpec:
             raise ValueError(f"camera model: neighbour_candidates = {self.neighbour_candidates!r} must be True or False")
         if self.name not in CAMERA_MODELS:
             raise ValueError(f"camera model: name = {self.name!r} must be one of {list(CAMERA_MODELS)}")
-        for field in ("hand_eye_sigma", "container_offset_sigma", "gate", "score_sigma", "arm_sigma"):
+        for field in ("hand_eye_sigma", "container_offset_sigma", "gate", "gate_growth", "gate_max", "score_sigma",
+                      "arm_sigma"):
             value = getattr(self, field)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
                     and value >= 0):
                 raise ValueError(f"camera model: {field} = {value!r} must be a finite number >= 0")
+        if not (isinstance(self.track_gain, (int, float)) and not isinstance(self.track_gain, bool)
+                and 0.0 < self.track_gain <= 1.0):
+            raise ValueError(f"camera model: track_gain = {self.track_gain!r} must lie in (0, 1]")
         for field in ("miss_rate", "false_positive_rate"):
             value = getattr(self, field)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 <= value <= 1.0):
@@ -141,6 +173,13 @@ class CameraModelSpec:
     @property
     def realistic(self) -> bool:
         return self.name == "realistic"
+
+    def coasting_gate(self, coasting: float) -> float:
+        """[m] the tracker's gate after ``coasting`` [s] without a report: ``gate + gate_growth x
+        coasting``, at most ``gate_max`` (or ``gate``, where that is wider)."""
+        if self.gate_growth == 0.0:
+            return self.gate
+        return min(self.gate + self.gate_growth * max(coasting, 0.0), max(self.gate, self.gate_max))
 
 
 FALSE_SCORE_RANGE = (0.5, 1.0)

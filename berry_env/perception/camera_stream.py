@@ -197,6 +197,7 @@ class CameraStream:
         if errors is not None:
             self._track = np.array(first_look.shoulder_centre, dtype=np.float64)
             self._track_diameter = float(first_look.shoulder_diameter)
+            self._track_time = float(world.sim_time)
             self._ripe = [j for j in range(1, len(world.berries)) if world.berries[j].spec.ripe]
             self._frame_shift = errors.arm_offset if self.camera_index == CONTAINER else np.zeros(3)
 
@@ -293,7 +294,8 @@ class CameraStream:
         if rng.random() >= spec.miss_rate and hidden <= max_hidden:
             error, d_error = errors.error(cam_index, 0, hidden, self._z, scene)
             found.append((centres[0] + shift + error, world.berries[0].spec.shoulder_diameter + d_error, hidden, 0))
-        reach = spec.gate + CANDIDATE_REACH
+        gate = spec.coasting_gate(float(world.sim_time) - self._track_time)
+        reach = gate + CANDIDATE_REACH
         own = errors.camera_offsets[cam_index] + shift
         for j in self._ripe if spec.neighbour_candidates else ():
             if pm.norm(centres[j] + own - self._track) > reach:
@@ -308,25 +310,29 @@ class CameraStream:
         false_score = None
         if rng.random() < spec.false_positive_rate:
             direction = rng.normal(0.0, 1.0, 3)
-            radius = spec.gate * float(np.max(rng.random(3)))  # P(max of 3 uniforms < r) = r^3: uniform in the ball
+            radius = gate * float(np.max(rng.random(3)))  # P(max of 3 uniforms < r) = r^3: uniform in the ball
             false_score = float(rng.uniform(*FALSE_SCORE_RANGE))
             found.append((self._track + radius * direction / max(pm.norm(direction), 1e-12),
                           self._track_diameter, 1.0 - false_score, -1))
-        if found and found[0][3] == 0 and pm.norm(found[0][0] - self._track) > spec.gate:
+        if found and found[0][3] == 0 and pm.norm(found[0][0] - self._track) > gate:
             self.target_outside_gate += 1
-        pick = nearest_within([f[0] for f in found], self._track, spec.gate)
+        pick = nearest_within([f[0] for f in found], self._track, gate)
         if pick < 0:
             self.dropped += 1
             return None
         centre, diameter, true_hidden, identity = found[pick]
         score = false_score if identity < 0 else errors.score(true_hidden, rng)
-        self._track = np.array(centre, dtype=np.float64)
-        self._track_diameter = float(diameter)
+        gain = spec.track_gain
+        self._track = np.array(self._track + gain * (centre - self._track) if gain < 1.0 else centre, dtype=np.float64)
+        self._track_diameter = float(self._track_diameter + gain * (diameter - self._track_diameter) if gain < 1.0
+                                     else diameter)
+        self._track_time = float(world.sim_time)
         if identity > 0:
             self.swaps += 1
         elif identity < 0:
             self.false_reports += 1
-        return StreamDetection(self._track.copy(), float(diameter), 1.0 - score, float(world.sim_time), identity)
+        return StreamDetection(np.array(centre, dtype=np.float64), float(diameter), 1.0 - score, float(world.sim_time),
+                               identity)
 
     def _detection(self, world, centre: np.ndarray, cam: np.ndarray, pts: np.ndarray) -> StreamDetection | None:
         """The detection of the target, whose shoulder centre is ``centre`` [m] now, in an image
