@@ -5,9 +5,9 @@ kinematics (Eq. 1-4), the IR chain with and without the sunlight filter
 (Fig. 5), section localisation (Eq. 5-9) of berries placed off-centre, and the
 stem-length correction (Eq. 11-13); then a few episodes of every Pick env.
 ``berry episodes`` runs only the episodes, ``berry record`` saves one as a GIF
-or MP4.  Subcommands that need torch, stable-baselines3 or SciPy import them only
+or MP4.  Subcommands that need torch, stable-baselines3, SciPy or Minari import them only
 when they run, so ``berry --help``, ``berry demo`` and ``berry episodes`` need only the core
-install.  The flags of ``bench``, ``train`` and ``distill`` are declared by their modules
+install.  The flags of ``bench``, ``robustness``, ``collect``, ``train`` and ``distill`` are declared by their modules
 (``add_arguments``) and run by them (``run_command``).  Policies are named as ``agents.inference.registry`` names them.
 """
 
@@ -146,6 +146,7 @@ DEBUG_ENV = "BERRY_DEBUG"
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from agents.datasets import collect
     from agents.evaluation import bench, robustness
     from agents.evaluation.ray_tasks import add_ray_argument
     from agents.training import distill, train
@@ -193,6 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_arguments(be).set_defaults(func=bench.run_command)
     rob = sub.add_parser("robustness", help="policies along the perturbation suite's named axes, paired with nominal")
     robustness.add_arguments(rob).set_defaults(func=robustness.run_command)
+    co = sub.add_parser("collect", help="record a policy's seeded episodes as a Minari dataset (the datasets extra)")
+    collect.add_arguments(co).set_defaults(func=collect.run_command)
     tr = sub.add_parser("train", help="train an SB3 policy from a YAML config (configs/train/*.yaml)")
     train.add_arguments(tr).set_defaults(func=train.run_command)
     di = sub.add_parser("distill", help="distil a privileged teacher into a student by DAgger (configs/distill/*.yaml)")

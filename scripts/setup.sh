@@ -25,4 +25,4 @@ fi
 # constraints.txt pins what an episode's bits depend on (NumPy, PyBullet, Gymnasium, SB3) to the
 # versions of the golden hashes and the committed results; CONSTRAINTS="" installs the newest instead
 CONSTRAINTS="${CONSTRAINTS-constraints.txt}"
-"${PIP[@]}" install ${CONSTRAINTS:+-c "$CONSTRAINTS"} -e ".[train,test,render,zoo,bench,ray]"
+"${PIP[@]}" install ${CONSTRAINTS:+-c "$CONSTRAINTS"} -e ".[train,test,render,zoo,bench,ray,datasets]"

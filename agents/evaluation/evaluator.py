@@ -89,7 +89,7 @@ def evaluate(policy: str | PolicySpec, env_id: str, episodes: int, seed: int = 0
         spec = resolve_policy(policy, {"controller_overrides": controller_overrides or None, **(policy_options or {})})
     env_kwargs = {**spec.env_kwargs, **(env_kwargs or {})}  # what the policy needs, then the caller's
     seeds = list(range(seed, seed + episodes))
-    bar = _Progress(episodes, f"{spec.name} on {env_id}") if progress else None
+    bar = EpisodeProgress(episodes, f"{spec.name} on {env_id}") if progress else None
     tick = bar.update if bar else None
     records: list[dict] = []
     try:
@@ -126,7 +126,8 @@ def evaluate_settings(policy: str | PolicySpec, env_id: str, episodes: int, seed
         return [evaluate(spec, env_id, episodes, seed, workers, env_kwargs=s, progress=progress, ray=ray)
                 for s in settings]
     seeds = list(range(seed, seed + episodes))
-    bar = _Progress(episodes * len(settings), f"{spec.name} on {env_id}, {len(settings)} settings") if progress else None
+    bar = (EpisodeProgress(episodes * len(settings), f"{spec.name} on {env_id}, {len(settings)} settings")
+           if progress else None)
     try:
         runs = _pooled_records(spec, env_id, seeds, workers, [{**spec.env_kwargs, **(s or {})} for s in settings],
                                bar.update if bar else None)
@@ -148,16 +149,25 @@ def _pooled_records(spec: PolicySpec, env_id: str, seeds: list[int], workers: in
     chunks = split_seeds(seeds, min(len(seeds), workers * 4))
     jobs = [EvaluationJob(spec, env_id, chunk, kwargs) for kwargs in kwargs_list for chunk in chunks]
     records: list[list[dict]] = [[] for _ in kwargs_list]
-    ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-    with ctx.Pool(workers) as pool:
-        for k, chunk in enumerate(pool.imap(run_chunk, jobs)):
-            records[k // len(chunks)].extend(chunk)
-            if tick:
-                tick(len(chunk))
+    for k, chunk in enumerate(pooled(run_chunk, jobs, workers)):
+        records[k // len(chunks)].extend(chunk)
+        if tick:
+            tick(len(chunk))
     return records
 
 
-class _Progress:
+def pooled(function, jobs: list, workers: int):
+    """``function(job)`` of each of ``jobs``, in the jobs' order, computed in a pool of ``workers``
+    worker processes (started by forkserver where the platform has it, else spawn): an iterator
+    that gives each result once it and all before it are done.  ``function`` and the jobs go to
+    the workers by pickle, so ``function`` must be defined at the top level of an importable
+    module.  The pool ends when the iterator is exhausted or closed."""
+    ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+    with ctx.Pool(workers) as pool:
+        yield from pool.imap(function, jobs)
+
+
+class EpisodeProgress:
     """A tqdm progress bar of ``total`` episodes named ``description``, shown from the first
     episode done (an error in building the env or the policy then leaves no bar behind); nothing
     where tqdm is not installed."""
@@ -179,4 +189,4 @@ class _Progress:
             self.bar.close()
 
 
-__all__ = ["evaluate", "evaluate_settings", "summarise"]
+__all__ = ["EpisodeProgress", "evaluate", "evaluate_settings", "pooled", "summarise"]
