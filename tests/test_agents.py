@@ -59,6 +59,7 @@ def test_training_smoke_saves_loads_evaluates_and_resumes(tmp_path):
     assert PPO.load(resumed / "model.zip").num_timesteps >= before + 1024
 
 
+@pytest.mark.slow
 def test_fine_tuning_starts_from_the_student_and_keeps_its_actor_through_the_warm_up(tmp_path):
     """``init_from`` + ``history``: PPO on the student's stacked input starts from its actor (and
     input standardisation), with ``init_log_std``; while ``value_warmup_steps`` last only the value
@@ -316,6 +317,7 @@ def test_residual_gate_and_opening_are_checked(tmp_path):
         load_config(_smoke_config(tmp_path, residual_opening="yes"))
 
 
+@pytest.mark.slow
 def test_a_gated_residual_model_trains_saves_and_loads_with_its_gate(tmp_path):
     """``residual_gate: after_backoff`` and ``residual_opening: true`` train, are saved in the run's
     config and come back through ``make_policy`` as a gated agent correcting the opening too."""
@@ -381,6 +383,7 @@ def _hyperparameters_rl_zoo3_reads(monkeypatch, tmp_path, argv):
     return seen["algo"], seen["env_id"], seen["hyperparams"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", TRAIN_CONFIGS, ids=[p.stem for p in TRAIN_CONFIGS])
 def test_rl_zoo3_reads_the_hyperparameters_of_the_train_config(path, monkeypatch, tmp_path):
     """``agents.training.zoo --train-config`` gives rl-zoo3 the hyperparameters ``berry train`` trains
@@ -626,6 +629,7 @@ def test_shipped_backoff_residual_on_fixed_seeds_is_the_oracle_but_where_it_back
     assert differ == [2_100_015, 2_100_025, 2_100_028, 2_100_031]
 
 
+@pytest.mark.slow
 def test_bench_json_keeps_every_episode_and_check_reproduces_it(tmp_path):
     """bench.json holds the per-episode records with their hashes; ``check`` runs the same bench
     again and finds nothing to report; a record changed in the file is reported, naming its field."""

@@ -133,6 +133,7 @@ def test_seeded_run_on_isolated_berries_picks():
         env.close()
 
 
+@pytest.mark.slow
 def test_harvest_controller_runs_a_row_end_to_end():
     """Three rows (seeds 0-2, 3-4 clusters each), under the ideal camera model: the controller
     picks every ripe berry but at most one over the three, and every picked berry ends in the
@@ -198,6 +199,7 @@ def test_berry_eval_cli_writes_json(tmp_path):
     assert data["episodes"] == 3 and data["seed"] == 5 and data["policy"] == "random"
 
 
+@pytest.mark.slow
 def test_berry_eval_cli_pairs_two_runs(tmp_path):
     """``--paired-with`` another run's JSON prints and writes the exact paired comparison of the two
     runs on the same seeds (the controller against random actions on PickIsolated: it picks every
@@ -231,6 +233,7 @@ def test_berry_eval_cli_pairs_two_runs(tmp_path):
     assert not (tmp_path / "x.json").exists()
 
 
+@pytest.mark.slow
 def test_berry_paper_reduced_produces_every_key(tmp_path):
     from berry_cli.paper import run
 

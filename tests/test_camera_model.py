@@ -118,6 +118,7 @@ def test_the_coasting_gate_widens_without_a_report_up_to_its_cap():
             CameraModelSpec(**bad)
 
 
+@pytest.mark.slow
 def test_a_widening_gate_lets_a_coasting_track_take_neighbours_farther_off():
     """Neighbours 40-50 mm off rarely take a fixed gate's track; a gate that widens while no
     detection is reported (up to 50 mm) reaches them, and with it fewer images go unreported."""

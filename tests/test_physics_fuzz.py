@@ -730,7 +730,8 @@ if __name__ == "__main__":
     sys.exit(_report())
 
 
-@pytest.mark.parametrize("scenario", list(SCENARIOS))
+@pytest.mark.parametrize("scenario", [pytest.param(name, marks=pytest.mark.slow) if name.startswith("harvest_overfull")
+                                      else name for name in SCENARIOS])
 def test_each_scenario_on_its_first_seed_keeps_every_bound(scenario):
     """The smallest case of the fuzz: each scenario on ``SEEDS[0]`` alone, its invariants checked
     while it runs and every bound held after."""
