@@ -7,7 +7,8 @@ stem-length correction (Eq. 11-13); then a few episodes of every Pick env.
 ``berry episodes`` runs only the episodes, ``berry record`` saves one as a GIF
 or MP4.  Subcommands that need torch, stable-baselines3, SciPy or Minari import them only
 when they run, so ``berry --help``, ``berry demo`` and ``berry episodes`` need only the core
-install.  The flags of ``bench``, ``robustness``, ``collect``, ``train`` and ``distill`` are declared by their modules
+install.  The flags of ``bench``, ``robustness``, ``collect``, ``datasets``, ``export``, ``train``, ``distill`` and
+``offline`` are declared by their modules
 (``add_arguments``) and run by them (``run_command``).  Policies are named as ``agents.inference.registry`` names them.
 """
 
@@ -146,10 +147,10 @@ DEBUG_ENV = "BERRY_DEBUG"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from agents.datasets import collect
+    from agents.datasets import collect, export_robomimic, reading
     from agents.evaluation import bench, robustness
     from agents.evaluation.ray_tasks import add_ray_argument
-    from agents.training import distill, train
+    from agents.training import distill, offline, train
 
     parser = argparse.ArgumentParser(prog="berry", description=__doc__.split("\n\n")[0])
     parser.add_argument("--debug", action="store_true",
@@ -196,10 +197,16 @@ def build_parser() -> argparse.ArgumentParser:
     robustness.add_arguments(rob).set_defaults(func=robustness.run_command)
     co = sub.add_parser("collect", help="record a policy's seeded episodes as a Minari dataset (the datasets extra)")
     collect.add_arguments(co).set_defaults(func=collect.run_command)
+    ds = sub.add_parser("datasets", help="what recorded datasets hold: episodes, steps, seeds, outcome counts")
+    reading.add_arguments(ds).set_defaults(func=reading.run_command)
+    ex = sub.add_parser("export", help="write a recorded dataset in robomimic's HDF5 layout")
+    export_robomimic.add_arguments(ex).set_defaults(func=export_robomimic.run_command)
     tr = sub.add_parser("train", help="train an SB3 policy from a YAML config (configs/train/*.yaml)")
     train.add_arguments(tr).set_defaults(func=train.run_command)
     di = sub.add_parser("distill", help="distil a privileged teacher into a student by DAgger (configs/distill/*.yaml)")
     distill.add_arguments(di).set_defaults(func=distill.run_command)
+    of = sub.add_parser("offline", help="offline RL (d3rlpy's IQL) on recorded datasets (configs/offline/*.yaml)")
+    offline.add_arguments(of).set_defaults(func=offline.run_command)
     pap = sub.add_parser("paper", help="reproduce the paper's experiments: report.md, PNG figures, paper.json")
     pap.add_argument("--out", default="results/paper")
     pap.add_argument("--episodes", type=positive_int, default=50, help="episodes per statistical experiment")

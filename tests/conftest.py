@@ -21,3 +21,31 @@ def make_env():
     yield _make
     for env in made:
         env.close()
+
+
+@pytest.fixture
+def berry_user_error(capsys, monkeypatch):
+    """A function that runs ``berry`` with ``argv`` and checks that it answers as a user error
+    does: exit status 2, no traceback, one line (or argparse's usage and one line), the line
+    ``berry ...: error: ...``; it returns that line."""
+    from berry_cli import cli
+
+    monkeypatch.delenv(cli.DEBUG_ENV, raising=False)
+
+    def run(argv: list[str]) -> str:
+        try:
+            status = cli.main(argv)
+        except SystemExit as exc:  # argparse's own usage errors
+            status = exc.code
+        err = capsys.readouterr().err
+        assert status == 2, err
+        assert "Traceback" not in err
+        # what a terminal shows: each line from its last carriage return (a progress bar's own
+        # line is cleared so before the error is written)
+        lines = [line.rsplit("\r", 1)[-1].strip() for line in err.splitlines()]
+        lines = [line for line in lines if line]
+        assert lines[-1].startswith("berry") and ": error: " in lines[-1], err
+        assert len(lines) == 1 or lines[0].startswith("usage:"), err  # one line, or argparse's usage and one line
+        return lines[-1]
+
+    return run

@@ -83,24 +83,12 @@ CASES = [
 
 
 @pytest.mark.parametrize("argv,named", CASES, ids=[" ".join(a[:3]) + f" {n}" for a, n in CASES])
-def test_a_user_error_is_one_line_with_status_2(argv, named, tmp_path, capsys, monkeypatch):
-    monkeypatch.delenv(cli.DEBUG_ENV, raising=False)
+def test_a_user_error_is_one_line_with_status_2(argv, named, tmp_path, berry_user_error):
     files = {**_files(tmp_path), "tmp": str(tmp_path)}
     for key, value in files.items():
         argv = [a.replace("{" + key + "}", value) for a in argv]
-    try:
-        status = cli.main(argv)
-    except SystemExit as exc:  # argparse's own usage errors
-        status = exc.code
-    err = capsys.readouterr().err
-    assert status == 2, err
-    assert "Traceback" not in err
-    # what a terminal shows: each line from its last carriage return (a progress bar's own line
-    # is cleared so before the error is written)
-    lines = [line.rsplit("\r", 1)[-1].strip() for line in err.splitlines()]
-    lines = [line for line in lines if line]
-    assert lines[-1].startswith("berry") and ": error: " in lines[-1] and named in lines[-1], err
-    assert len(lines) == 1 or lines[0].startswith("usage:"), err  # one line, or argparse's usage and one line
+    line = berry_user_error(argv)
+    assert named in line, line
 
 
 def test_debug_shows_the_traceback(monkeypatch):

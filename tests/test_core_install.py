@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 EXTRAS = ("torch", "stable_baselines3", "sb3_contrib", "scipy", "ray", "matplotlib", "tqdm", "imageio", "rl_zoo3",
-          "optuna", "tensorboard", "pandas", "panda_gym", "rich", "minari", "h5py")
+          "optuna", "tensorboard", "pandas", "panda_gym", "rich", "minari", "h5py", "d3rlpy")
 """The top-level packages that only the install extras bring."""
 
 PACKAGE_FILES = ("pyproject.toml", "README.md", "LICENSE", "berry_env", "baselines", "agents", "berry_cli", "configs")

@@ -238,22 +238,12 @@ BAD_INPUT = [
 
 
 @pytest.mark.parametrize("argv,named", BAD_INPUT, ids=[" ".join(a[1:4]) + f" {n}" for a, n in BAD_INPUT])
-def test_bad_input_is_one_line_and_leaves_no_folder(argv, named, tmp_path, capsys, monkeypatch):
-    monkeypatch.delenv(cli.DEBUG_ENV, raising=False)
+def test_bad_input_is_one_line_and_leaves_no_folder(argv, named, tmp_path, berry_user_error):
     (tmp_path / "taken").mkdir()
     (tmp_path / "taken" / "notes.txt").write_text("not a dataset\n")  # --overwrite leaves it alone
     before = _leftovers(tmp_path)
-    try:
-        status = cli.main(["collect", *[a.replace("{tmp}", str(tmp_path)) for a in argv]])
-    except SystemExit as exc:  # argparse's own usage errors
-        status = exc.code
-    err = capsys.readouterr().err
-    assert status == 2, err
-    assert "Traceback" not in err
-    lines = [line.rsplit("\r", 1)[-1].strip() for line in err.splitlines()]
-    lines = [line for line in lines if line]
-    assert lines[-1].startswith("berry") and ": error: " in lines[-1] and named in lines[-1], err
-    assert len(lines) == 1 or lines[0].startswith("usage:"), err
+    line = berry_user_error(["collect", *[a.replace("{tmp}", str(tmp_path)) for a in argv]])
+    assert named in line, line
     assert _leftovers(tmp_path) == before  # no dataset, no temporary folder, no parent folder made for it
 
 

@@ -7,6 +7,9 @@ when a dataset is written or read).
 * ``agents.datasets.minari_writer``: those episodes written through Minari's storage API;
 * ``agents.datasets.staging``: the output folder written whole or not at all;
 * ``agents.datasets.provenance``: the project's version, git commit and pinned versions;
+* ``agents.datasets.reading``: a dataset's folder, metadata, episodes and outcome counts
+  (``berry datasets``);
+* ``agents.datasets.export_robomimic``: a dataset in robomimic's HDF5 layout (``berry export``);
 * ``agents.datasets.collect``: ``berry collect`` itself::
 
     from agents.datasets import collect_dataset

@@ -44,6 +44,15 @@ weights as they are, so that a run can fit only the head on the states that stud
 out and benchmarked, the student then hands over to the paper's alignment and cut once its IR
 sensors see the berry swallowed (``agents.inference.handover``); its DAgger episodes are the network's own.
 
+``dataset: DIR`` takes round 0's data from a dataset that ``berry collect`` recorded (its first
+``episodes_per_round`` episodes) instead of live episodes: each episode's observations stacked into
+the student's inputs as a live episode's are, its recorded actions as the labels and its
+``infos["teacher_closing"]`` as the closing flags (``agents.training.recorded``).  The dataset must
+be of ``teacher`` with its default options (``berry collect`` records a policy so), recorded on one
+of ``train_env_ids`` with this config's ``env_kwargs``, on seeds apart from the held-out ones, and
+round 0 is then all the teacher's (``beta0: 1``); it draws nothing from the run's generator.  Later
+rounds run live, as without it.
+
 ``--resume RUN_DIR`` goes on from the last finished round (its data, student and generator state).
 ``continue_from: RUN_DIR`` in a config starts a new run from another run's last finished round in
 the same way (its data, student and generator state are read, the other run is left as it is), so
@@ -74,14 +83,14 @@ from agents.inference.handover import check_handover
 from agents.inference.history import HistoryPolicy, stacked_space
 from agents.training.closing_head import fit_closing_head, new_closing_head
 from agents.training.config import check_config_keys, with_overrides
-from agents.training.fitting import SpacesOnly, cut_weight_of, fit
+from agents.training.fitting import SpacesOnly, cut_weight_of, fit, label_of
 from berry_env.config import load_yaml
 from berry_env.tasks.base import MOTION_COMMANDS
 
 DISTILL_KEYS = {"env_id", "env_kwargs", "teacher", "teacher_options", "history", "net_arch", "seed", "eval_seed", "eval_episodes",
                 "rounds", "episodes_per_round", "beta0", "beta_decay", "epochs", "batch_size", "learning_rate",
                 "eval_workers", "cut_weight", "close_margin", "close_margin_steps", "standardise", "teacher_noise", "train_env_ids", "continue_from",
-                "student_init", "fit_student", "closing_head", "handover", "randomise", "out_dir"}
+                "student_init", "fit_student", "closing_head", "handover", "randomise", "dataset", "out_dir"}
 REQUIRED = {"env_id", "teacher", "history", "rounds", "episodes_per_round"}
 
 
@@ -110,6 +119,7 @@ def load_config(path: str | Path) -> dict:
     cfg.setdefault("closing_head", False)
     cfg.setdefault("handover", "none")
     cfg.setdefault("randomise", "none")
+    cfg.setdefault("dataset", None)
     if cfg["randomise"] not in RANDOMISATIONS:
         raise ValueError(f"{path}: randomise must be one of {list(RANDOMISATIONS)}, got {cfg['randomise']!r}")
     cfg.setdefault("out_dir", f"runs/{Path(path).stem}")
@@ -148,6 +158,8 @@ def load_config(path: str | Path) -> dict:
         if cfg.get("continue_from") is not None:
             raise ValueError(f"{path}: student_init and continue_from both name a student to start from; give one")
         _check_student_init(cfg, path)
+    if cfg["dataset"] is not None:
+        _check_dataset(cfg, path)
     if not cfg["fit_student"] and cfg["student_init"] is None and cfg.get("continue_from") is None:
         raise ValueError(f"{path}: fit_student: false keeps the student as it starts, so it needs a trained one "
                          "(student_init or continue_from)")
@@ -186,6 +198,36 @@ def _check_same_inputs(cfg: dict, before: dict, what: str, path) -> None:
     for key in CONTINUE_KEYS:
         if before.get(key) != cfg[key]:
             raise ValueError(f"{path}: {key} = {cfg[key]!r} differs from {before.get(key)!r}, the value of the {what}")
+
+
+def _check_dataset(cfg: dict, path) -> None:
+    """ValueError, naming the setting, unless ``dataset`` can be round 0 of this config: a dataset
+    (``recorded.check_dataset``: on one of ``train_env_ids``, with ``env_kwargs``, at least
+    ``episodes_per_round`` episodes) of ``teacher`` with its default options, on seeds apart from
+    the held-out ``eval_seed`` ones, in a run that starts at round 0 with ``beta0`` 1."""
+    from agents.training.recorded import check_dataset
+
+    if not isinstance(cfg["dataset"], str):
+        raise ValueError(f"{path}: dataset must be the folder of a berry collect dataset, got {cfg['dataset']!r}")
+    meta = check_dataset(cfg["dataset"], cfg["train_env_ids"], cfg["env_kwargs"], cfg["episodes_per_round"], str(path))
+    if meta.get("policy") != cfg["teacher"]:
+        raise ValueError(f"{path}: dataset {cfg['dataset']!r} holds episodes of {meta.get('policy')!r}, the teacher "
+                         f"is {cfg['teacher']!r}: its actions are the labels only where they are the teacher's")
+    if cfg["teacher_options"]:
+        raise ValueError(f"{path}: dataset {cfg['dataset']!r} holds {cfg['teacher']!r} with its default options "
+                         f"(berry collect records a policy so); teacher_options {cfg['teacher_options']!r} would "
+                         "label the later rounds with another teacher")
+    if cfg["beta0"] != 1.0:
+        raise ValueError(f"{path}: round 0 from a dataset is all the teacher's actions (beta 1); beta0 must be 1, "
+                         f"got {cfg['beta0']!r}")
+    if cfg.get("continue_from") is not None:
+        raise ValueError(f"{path}: dataset gives round 0's data and continue_from starts after round 0; give one")
+    first = int(meta.get("seed", 0))
+    last = first + cfg["episodes_per_round"] - 1
+    held_first, held_last = cfg["eval_seed"], cfg["eval_seed"] + cfg["eval_episodes"] - 1
+    if meta.get("env_id") == cfg["env_id"] and first <= held_last and held_first <= last:
+        raise ValueError(f"{path}: dataset {cfg['dataset']!r} seeds {first}..{last} overlap the held-out seeds "
+                         f"{held_first}..{held_last} (eval_seed)")
 
 
 def _check_student_init(cfg: dict, path) -> None:
@@ -245,7 +287,7 @@ def collect(env, teacher, student: HistoryPolicy, seeds: list[int], beta: float,
         while True:
             x = student.stack(obs)
             label, _ = teacher.predict(obs, deterministic=True)
-            label = np.clip(np.asarray(label, dtype=np.float32), -1.0, 1.0)
+            label = label_of(label)
             inputs.append(x)
             labels.append(label)
             closing.append(bool(teacher.closing()) if hasattr(teacher, "closing") else False)
@@ -354,8 +396,13 @@ def distill(cfg: dict, resume: str | Path | None = None, progress_bar: bool = Tr
                 beta = cfg["beta0"] * cfg["beta_decay"] ** i
                 n = cfg["episodes_per_round"]
                 seeds = list(range(cfg["seed"] + i * n, cfg["seed"] + (i + 1) * n))
-                x, y, stats = collect(envs, teachers, student, seeds, beta, rng, bar, cfg["teacher_noise"],
-                                        cfg.get("randomise", "none"))
+                if i == 0 and cfg.get("dataset"):  # the recorded episodes of the teacher instead of live ones
+                    from agents.training.recorded import dataset_round
+
+                    x, y, stats = dataset_round(cfg["dataset"], cfg["history"], n, bar)
+                else:
+                    x, y, stats = collect(envs, teachers, student, seeds, beta, rng, bar, cfg["teacher_noise"],
+                                          cfg.get("randomise", "none"))
                 inputs.extend(x)
                 labels.extend(y)
                 closing.extend(stats["teacher_closing"])

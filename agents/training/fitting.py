@@ -33,6 +33,12 @@ class SpacesOnly(gym.Env):
         return self.observation_space.sample(), 0.0, True, False, {}
 
 
+def label_of(action) -> np.ndarray:
+    """The label a teacher's ``action`` gives a step: the action as float32, clipped to [-1, 1]
+    (the action box of the Pick envs)."""
+    return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+
+
 def cut_weight_of(labels: np.ndarray, setting) -> float:
     """The weight of the cut command's error on steps whose label cuts: ``setting``, or for
     ``"balanced"`` the ratio of steps without a cut to steps with one (1 if there are none)."""
@@ -107,4 +113,4 @@ def minimise(policy, n: int, batch_loss, epochs: int, batch_size: int, rng: np.r
     return loss_value
 
 
-__all__ = ["CUT_MARGIN_SCALE", "SpacesOnly", "cut_weight_of", "fit", "fit_targets", "minimise"]
+__all__ = ["CUT_MARGIN_SCALE", "SpacesOnly", "cut_weight_of", "fit", "fit_targets", "label_of", "minimise"]
