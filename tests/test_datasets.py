@@ -16,6 +16,7 @@ import berry_env  # noqa: F401  (registers the ids)
 from agents.datasets.collect import collect_dataset
 from agents.datasets.recording import EpisodeRecorder
 from agents.evaluation import evaluate
+from agents.inference import registry
 from agents.inference.registry import register_policy
 from berry_cli import cli
 from berry_env.fingerprint import EpisodeFingerprint
@@ -188,7 +189,6 @@ class _HoldsStill64:
         return self.ACTION.copy(), state
 
 
-register_policy("test-datasets-float64", _HoldsStill64, replace=True)
 
 
 def test_float64_actions_are_kept_as_the_env_acted_on_them(tmp_path, minari):
@@ -215,7 +215,6 @@ class _FailsAtStep3:
         return np.full(5, np.nan if self.steps > 3 else 0.0), state
 
 
-register_policy("test-datasets-fails-at-step-3", _FailsAtStep3, replace=True)
 
 BAD_INPUT = [
     # (argv after "collect", a part of the one line that names the value)
@@ -260,3 +259,15 @@ def test_berry_and_agents_import_without_minari():
     code = ("import sys\nfrom berry_cli import cli\ncli.build_parser()\nimport agents.datasets, agents.evaluation\n"
             "assert not [m for m in ('minari', 'h5py') if m in sys.modules]\n")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _test_policies():
+    """This module's test policies, registered for its tests alone (the registry is as it was
+    after them)."""
+    saved = dict(registry._FACTORIES)
+    register_policy("test-datasets-float64", _HoldsStill64)
+    register_policy("test-datasets-fails-at-step-3", _FailsAtStep3)
+    yield
+    registry._FACTORIES.clear()
+    registry._FACTORIES.update(saved)

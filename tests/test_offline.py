@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
+from agents.inference import registry
 from agents.inference.registry import register_policy
 from agents.training import offline
 from agents.training.recorded import stacked_episodes
@@ -30,7 +31,6 @@ class _HoldsStill:
         return np.array([0.0, 0.0, 0.0, 1.0, -1.0], dtype=np.float32), state
 
 
-register_policy("test-offline-still", _HoldsStill, replace=True)
 
 
 @pytest.fixture(scope="module")
@@ -129,3 +129,14 @@ def test_a_short_iql_run_gives_a_policy_that_berry_eval_runs(tmp_path, recorded,
             d3rlpy_policy(plain, model)
     finally:
         plain.close()
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _test_policies():
+    """This module's test policies, registered for its tests alone (the registry is as it was
+    after them)."""
+    saved = dict(registry._FACTORIES)
+    register_policy("test-offline-still", _HoldsStill)
+    yield
+    registry._FACTORIES.clear()
+    registry._FACTORIES.update(saved)
