@@ -63,7 +63,9 @@ def test_a_dataset_loads_with_minari_and_gives_its_episodes_back(tmp_path, minar
     assert cli.main(["collect", "--policy", "oracle", "--env", ISOLATED, "--episodes", "2", "--seed", "40",
                      "--out", str(out)]) == 0
     printed = capsys.readouterr()
-    assert f"oracle on {ISOLATED}:" in printed.err and "2/2" in printed.err  # the progress bar
+    # the progress bar names the policy and env (its last count may be cleared with it: tqdm draws
+    # at most every 0.1 s, so two quick episodes can end before it draws 2/2)
+    assert f"oracle on {ISOLATED}:" in printed.err and "/2 [" in printed.err
     assert f"wrote 2 episodes of oracle on {ISOLATED} to {out}" in printed.out
     assert _leftovers(tmp_path) == ["oracle_isolated-v0", "oracle_isolated-v0/data",
                                     "oracle_isolated-v0/data/main_data.hdf5", "oracle_isolated-v0/data/metadata.json"]
