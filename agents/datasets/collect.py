@@ -64,17 +64,16 @@ def dataset_metadata(spec, env_id: str, env_kwargs: dict, episodes: int, seed: i
 
 def _episodes_in_order(spec, env_id: str, seeds: list[int], env_kwargs: dict, workers: int, tick):
     """The recorded episodes of ``seeds``, in seed order, one at a time: in this process
-    (``workers=1``) or in chunks over ``workers`` worker processes, as the evaluator splits them."""
+    (``workers=1``) or in chunks over ``workers`` worker processes, as the evaluator runs them
+    (``pooled_chunks``)."""
     from agents.datasets.recording import record_chunk
-    from agents.evaluation.episodes import EvaluationJob, split_seeds
-    from agents.evaluation.evaluator import pooled
+    from agents.evaluation.episodes import EvaluationJob
+    from agents.evaluation.evaluator import pooled_chunks
 
     if workers == 1:
         yield from record_chunk(EvaluationJob(spec, env_id, seeds, env_kwargs), on_episode=tick)
         return
-    chunks = split_seeds(seeds, min(len(seeds), workers * 4))  # as the evaluator's pool splits them
-    jobs = [EvaluationJob(spec, env_id, chunk, env_kwargs) for chunk in chunks]
-    for chunk in pooled(record_chunk, jobs, workers):
+    for _, chunk in pooled_chunks(record_chunk, spec, env_id, seeds, workers, [env_kwargs]):
         if tick:
             tick(len(chunk))
         yield from chunk

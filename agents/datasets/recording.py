@@ -16,8 +16,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from agents.evaluation.episodes import EvaluationJob, run_episode
-from agents.inference.registry import build_policy
+from agents.evaluation.episodes import EvaluationJob, run_chunk
 from berry_env.envs.base import OBSERVATION_MODES, TASK_PART
 
 PRIVILEGED_MODE = "privileged"
@@ -96,6 +95,11 @@ class EpisodeRecorder(gym.Wrapper):
         self._truncations.append(bool(truncated))
         return obs, reward, terminated, truncated, info
 
+    def result(self, record: dict) -> dict:
+        """The episode just run (:meth:`episode`) with its ``seed`` and ``record`` (the evaluator's
+        record of it: outcome, ``steps``, ``episode_hash``)."""
+        return {**self.episode(), "seed": record["seed"], "record": record}
+
     def episode(self) -> dict:
         """The episode recorded since the last reset: ``observations`` (N + 1, the reset's first),
         ``actions`` (N, float64), ``rewards`` (N, float64), ``terminations`` and ``truncations`` (N,
@@ -118,24 +122,11 @@ class EpisodeRecorder(gym.Wrapper):
 
 
 def record_chunk(job: EvaluationJob, on_episode=None) -> list[dict]:
-    """The episodes of ``job``'s seeds, in seed order, each as :meth:`EpisodeRecorder.episode`
-    gives it plus ``seed`` and ``record`` (the evaluator's record of the episode: outcome,
-    ``steps``, ``episode_hash``), run in one env and one policy built for it as the evaluator's
-    ``run_chunk`` runs them; ``on_episode(1)`` after each episode (a progress bar).  Defined at the
-    top level so that worker processes can run it."""
-    env = EpisodeRecorder(gym.make(job.env_id, **job.env_kwargs))
-    try:
-        policy = build_policy(job.spec, env)
-        env.watch(policy)
-        episodes = []
-        for seed in job.seeds:
-            record = run_episode(env, policy, seed)
-            episodes.append({**env.episode(), "seed": seed, "record": record})
-            if on_episode is not None:
-                on_episode(1)
-        return episodes
-    finally:
-        env.close()
+    """The episodes of ``job``'s seeds, in seed order, each as :meth:`EpisodeRecorder.result` gives
+    it, run by the evaluator's ``run_chunk`` on the env in an :class:`EpisodeRecorder`;
+    ``on_episode(1)`` after each episode (a progress bar).  Defined at the top level so that
+    worker processes can run it."""
+    return run_chunk(job, on_episode, EpisodeRecorder)
 
 
 __all__ = ["PRIVILEGED_MODE", "EpisodeRecorder", "has_privileged_mode", "privileged_state", "record_chunk"]

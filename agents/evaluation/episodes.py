@@ -57,19 +57,26 @@ def split_seeds(seeds: list[int], chunks: int) -> list[list[int]]:
     return [[int(s) for s in chunk] for chunk in np.array_split(np.array(seeds), chunks) if chunk.size]
 
 
-def run_chunk(job: EvaluationJob, on_episode=None) -> list[dict]:
+def run_chunk(job: EvaluationJob, on_episode=None, wrapper=None) -> list:
     """The records of one chunk of an evaluation (a worker process's or a Ray task's share), in
     one env and one policy built for it; ``on_episode(1)`` is called after each episode (a
-    progress bar)."""
+    progress bar).  ``wrapper``: a gym wrapper class the env is put in, with ``watch(policy)``
+    (called once the policy is built) and ``result(record)`` (what the chunk gives for an episode
+    in place of its record), as ``agents.datasets.recording.EpisodeRecorder`` has."""
     env = gym.make(job.env_id, **job.env_kwargs)
+    if wrapper is not None:
+        env = wrapper(env)
     try:
         policy = build_policy(job.spec, env)
-        records = []
+        if wrapper is not None:
+            env.watch(policy)
+        results = []
         for s in job.seeds:
-            records.append(run_episode(env, policy, s))
+            record = run_episode(env, policy, s)
+            results.append(record if wrapper is None else env.result(record))
             if on_episode is not None:
                 on_episode(1)
-        return records
+        return results
     finally:
         env.close()
 

@@ -143,28 +143,30 @@ def evaluate_settings(policy: str | PolicySpec, env_id: str, episodes: int, seed
 
 def _pooled_records(spec: PolicySpec, env_id: str, seeds: list[int], workers: int, kwargs_list: list[dict],
                     tick=None) -> list[list[dict]]:
-    """The records of ``seeds`` under each env kwargs of ``kwargs_list``, in chunks (``workers`` x 4
-    a setting) over one pool of ``workers`` processes; one list a setting, in chunk order.
-    ``tick(n)`` after each chunk of n episodes."""
-    chunks = split_seeds(seeds, min(len(seeds), workers * 4))
-    jobs = [EvaluationJob(spec, env_id, chunk, kwargs) for kwargs in kwargs_list for chunk in chunks]
+    """The records of ``seeds`` under each env kwargs of ``kwargs_list`` (``pooled_chunks`` of
+    ``run_chunk``); one list a setting, in chunk order.  ``tick(n)`` after each chunk of n episodes."""
     records: list[list[dict]] = [[] for _ in kwargs_list]
-    for k, chunk in enumerate(pooled(run_chunk, jobs, workers)):
-        records[k // len(chunks)].extend(chunk)
+    for k, chunk in pooled_chunks(run_chunk, spec, env_id, seeds, workers, kwargs_list):
+        records[k].extend(chunk)
         if tick:
             tick(len(chunk))
     return records
 
 
-def pooled(function, jobs: list, workers: int):
-    """``function(job)`` of each of ``jobs``, in the jobs' order, computed in a pool of ``workers``
-    worker processes (started by forkserver where the platform has it, else spawn): an iterator
-    that gives each result once it and all before it are done.  ``function`` and the jobs go to
-    the workers by pickle, so ``function`` must be defined at the top level of an importable
-    module.  The pool ends when the iterator is exhausted or closed."""
+def pooled_chunks(function, spec: PolicySpec, env_id: str, seeds: list[int], workers: int, kwargs_list: list[dict]):
+    """``function(job)`` (``run_chunk``, or one of its kind) of each chunk of ``seeds`` (``workers``
+    x 4 chunks a setting) under each env kwargs of ``kwargs_list``, all in one pool of ``workers``
+    worker processes (started by forkserver where the platform has it, else spawn): an iterator of
+    (the setting's index, the chunk's result), in setting then chunk order, each given once it and
+    all before it are done.  ``function`` and the jobs go to the workers by pickle, so
+    ``function`` must be defined at the top level of an importable module.  The pool ends when the
+    iterator is exhausted or closed."""
+    chunks = split_seeds(seeds, min(len(seeds), workers * 4))
+    jobs = [EvaluationJob(spec, env_id, chunk, kwargs) for kwargs in kwargs_list for chunk in chunks]
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
     with ctx.Pool(workers) as pool:
-        yield from pool.imap(function, jobs)
+        for k, result in enumerate(pool.imap(function, jobs)):
+            yield k // len(chunks), result
 
 
 class EpisodeProgress:
@@ -189,4 +191,4 @@ class EpisodeProgress:
             self.bar.close()
 
 
-__all__ = ["EpisodeProgress", "evaluate", "evaluate_settings", "pooled", "summarise"]
+__all__ = ["EpisodeProgress", "evaluate", "evaluate_settings", "pooled_chunks", "summarise"]

@@ -19,10 +19,9 @@ target's exact hidden fraction, and the mount's position is exact.
    candidate, detected with probability ``1 - miss_rate``, with its own error; a false
    detection joins them with probability ``false_positive_rate``; the stream reports the
    detection nearest its track (its last report, or a share ``track_gain`` of the way to it;
-   the first look before the first) within
-   ``gate``, and none if none lies within it (with ``gate_growth`` above 0 the gate widens
-   while no detection is reported, up to ``gate_max``; by default it is fixed).  So a
-   ripe neighbour is reported in the target's place when its detection lies nearer the track
+   the first look before the first) within ``gate``, and none if none lies within it (with
+   ``gate_growth`` above 0 the gate widens while no detection is reported, up to ``gate_max``;
+   by default it is fixed).  So a ripe neighbour is reported in the target's place when its detection lies nearer the track
    than the target's: the more it overlaps the target (the nearer their centres in the image)
    and the more the target is hidden (missed, or detected with a larger error), the likelier
    (under a widening gate, also one farther off while the track coasts;
