@@ -26,3 +26,9 @@ fi
 # versions of the golden hashes and the committed results; CONSTRAINTS="" installs the newest instead
 CONSTRAINTS="${CONSTRAINTS-constraints.txt}"
 "${PIP[@]}" install ${CONSTRAINTS:+-c "$CONSTRAINTS"} -e ".[train,test,render,zoo,bench,ray,datasets]"
+# robomimic 0.3.0, for the test that reads `berry export`'s HDF5 back with robomimic's own
+# SequenceDataset: without its dependencies, because PyPI's torchvision 0.28.0 is a CUDA build that
+# does not load on the CPU torch (docs/datasets.md).  The two modules the reader needs
+# (robomimic.utils.dataset, robomimic.utils.obs_utils) import only torch, h5py, numpy, tqdm and
+# termcolor; `pip check` names the two left out (egl-probe, torchvision)
+"${PIP[@]}" install --no-deps robomimic==0.3.0 "termcolor>=2"

@@ -279,3 +279,18 @@ def test_track_loss_tracker_rows_pair_each_tracker_with_the_default(tmp_path):
     assert all(set(r["vs_first_row"]) == {"key", "only_policy", "only_reference", "p_value"} for r in rows[1:])
     assert all(len(r["episodes_detail"]) == 2 for r in rows)
     assert "| coasting gate, 100 mm/s to 35 mm |" in text
+
+
+@pytest.mark.slow
+def test_offline_baselines_pairs_every_row_with_the_controller_and_the_student(tmp_path):
+    # the rows that need no extra (the IQL row needs d3rlpy, the offline extra)
+    text, figures = _run("offline_baselines.py", "--episodes", "2", "--workers", "1", "--rows", "baseline",
+                         "student", "bc", "--out", str(tmp_path), tmp_path=tmp_path)
+    rows = {row["row"]: row for row in figures["rows"]}
+    assert list(rows) == ["baseline", "student", "bc"]
+    assert rows["bc"]["policy"] == "results/offline/bc_dense_cameras_from_dataset/model.zip"
+    assert [e["seed"] for e in rows["bc"]["episodes_detail"]] == [2_000_000, 2_000_001]
+    assert set(rows["bc"]["paired"]) == {"baseline", "student"} and set(rows["baseline"]["paired"]) == {"student"}
+    for pair in rows["bc"]["paired"].values():
+        assert {"damage_free", "shippable"} == set(pair) and 0 <= pair["damage_free"]["p_value"] <= 1
+    assert "| bc |" in text and (tmp_path / "offline.md").read_text(encoding="utf-8") in text
