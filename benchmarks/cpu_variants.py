@@ -60,10 +60,18 @@ camera model; five times from its 57th on the ideal one), so that a residual pol
 oracle's first back-off (``agents.inference.residual``) acts in it."""
 
 
+def policy_zips() -> list[Path]:
+    """The SB3 policies the golden cases play, in the order of their file names: the shipped ones
+    (``agents/policies/*.zip``) and the residual test policies (``tests/data/policies/*.zip``: PPO
+    and TQC corrections of the paper's controller, the residual code path on its default gate)."""
+    zips = [*(ROOT / "agents" / "policies").glob("*.zip"), *(ROOT / "tests" / "data" / "policies").glob("*.zip")]
+    return sorted(zips, key=lambda path: path.name)
+
+
 def cases() -> list[dict]:
     """The episodes every variant runs: each id with seeded random actions that never cut (two
     seeds, ``MAX_STEPS`` steps of pushing through the plant) and with its scripted controller;
-    each Pick id with the oracle; PickDense with each shipped policy (``agents/policies/*.zip``,
+    each Pick id with the oracle; PickDense with each policy of :func:`policy_zips` (played
     through the evaluator's default, CPU-independent inference, on the observation its config
     names; a gated residual policy also on ``GATED_SEED``, a student handed over to the paper's
     alignment also on PickIsolated, where it hands over within the first 50 steps) and with the
@@ -81,8 +89,8 @@ def cases() -> list[dict]:
     from agents.inference.registry import resolve_policy
 
     dense = "berry_env/PickDense-v0"
-    for k, zip_path in enumerate(sorted((ROOT / "agents" / "policies").glob("*.zip"))):
-        name = f"agents/policies/{zip_path.name}"  # on the observation its config names
+    for k, zip_path in enumerate(policy_zips()):
+        name = str(zip_path.relative_to(ROOT))  # on the observation its config names
         kwargs = resolve_policy(name).env_kwargs
         saved = model_config(str(zip_path))
         gated = saved.get("residual_gate", "always") != "always"

@@ -1,4 +1,5 @@
-"""Whether the shipped SB3 policies' deterministic actions depend on the CPU, with torch's ``predict``
+"""Whether the residual SB3 policies' deterministic actions (the residual test policies in
+``tests/data/policies/``, PPO and TQC) depend on the CPU, with torch's ``predict``
 and with the portable path (``agents.inference.portable``).
 
     python benchmarks/policy_portability.py actions  [--n-obs 3000] [--json out.json]
@@ -8,7 +9,7 @@ and with the portable path (``agents.inference.portable``).
 
 ``actions``: observations from the paper controller's PickDense-v0 episodes (the residual policies'
 augmented observation: env observation, phase one-hot, the controller's action) are fed one at a time
-to each shipped policy in separate processes, one per variant of the settings that choose torch's,
+to each policy in separate processes, one per variant of the settings that choose torch's,
 MKL's, OpenBLAS's, numpy's and glibc's kernels (``TORCH_VARIANTS``, ``PORTABLE_VARIANTS``); each
 variant's actions are compared bit for bit with the first one's, and torch's with the portable
 path's.  ``episodes``: ``agents.evaluation.evaluate`` records of each policy under the torch variants
@@ -31,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-POLICIES = {name: ROOT / "agents" / "policies" / f"{name}.zip" for name in ("ppo_dense_residual", "tqc_dense_residual")}
+POLICIES = {name: ROOT / "tests" / "data" / "policies" / f"{name}.zip" for name in ("ppo_dense_residual", "tqc_dense_residual")}
 ENV_ID = "berry_env/PickDense-v0"
 
 # (label, environment variables, torch threads); the first is the reference each is compared with.

@@ -594,16 +594,18 @@ def test_make_policy_rejects_unknown():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, picks", [("ppo_dense_residual", 4), ("tqc_dense_residual", 5),
-                                         ("student_dense_cameras", 5)])
-def test_shipped_dense_policy_on_fixed_seeds(name, picks):
-    """A shipped PickDense policy, on 10 fixed held-out seeds (2,100,000+), on the observation its
-    config names, picks exactly ``picks`` without damage, as measured on the code as committed (on
-    the same seeds the paper's controller picks 5, the controller on the camera stream 5, the
-    oracle 9; the student's network alone, without the hand-over its config names, 6).  Episodes
-    are the same bits on every CPU (``tests/test_cpu_independence.py``), so any other count means
-    the policy, its inference or the env changed."""
-    policy = ROOT / "agents" / "policies" / f"{name}.zip"
+@pytest.mark.parametrize("folder, name, picks", [("tests/data/policies", "ppo_dense_residual", 4),
+                                                 ("tests/data/policies", "tqc_dense_residual", 5),
+                                                 ("agents/policies", "student_dense_cameras", 5)])
+def test_dense_policy_on_fixed_seeds(folder, name, picks):
+    """A PickDense policy (shipped, or one of the residual test policies), on 10 fixed held-out
+    seeds (2,100,000+), on the observation its config names, picks exactly ``picks`` without
+    damage, as measured on the code as committed (on the same seeds the paper's controller picks 5,
+    the controller on the camera stream 5, the oracle 9; the student's network alone, without the
+    hand-over its config names, 6).  Episodes are the same bits on every CPU
+    (``tests/test_cpu_independence.py``), so any other count means the policy, its inference or
+    the env changed."""
+    policy = ROOT / folder / f"{name}.zip"
     result = evaluate(str(policy), "berry_env/PickDense-v0", 10, seed=2_100_000, workers=1)
     assert sum(e["damage_free_success"] for e in result["episodes_detail"]) == picks
     if name == "student_dense_cameras":

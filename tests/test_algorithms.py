@@ -90,7 +90,7 @@ def test_shipped_zips_load_as_the_algorithm_their_config_names(path):
 def test_tqc_zip_loads_as_tqc():
     from sb3_contrib import TQC
 
-    assert type(load_sb3_model(str(ROOT / "agents" / "policies" / "tqc_dense_residual.zip"))) is TQC
+    assert type(load_sb3_model(str(ROOT / "tests" / "data" / "policies" / "tqc_dense_residual.zip"))) is TQC
 
 
 def test_without_a_config_the_policy_module_tells_the_algorithm(tmp_path):
@@ -102,7 +102,7 @@ def test_without_a_config_the_policy_module_tells_the_algorithm(tmp_path):
     for name, cls, algo in (("tqc_dense_residual", TQC, "tqc"), ("ppo_dense_residual", PPO, None)):
         lone = tmp_path / name / "model.zip"
         lone.parent.mkdir()
-        shutil.copy(ROOT / "agents" / "policies" / f"{name}.zip", lone)
+        shutil.copy(ROOT / "tests" / "data" / "policies" / f"{name}.zip", lone)
         assert model_config(str(lone)) == {}
         assert algorithm_of_zip(str(lone)) == algo
         assert type(load_sb3_model(str(lone))) is cls
@@ -113,7 +113,7 @@ def test_the_config_beside_the_zip_wins_over_the_policy_module(tmp_path):
     from stable_baselines3 import SAC
 
     zip_path = tmp_path / "model.zip"
-    shutil.copy(ROOT / "agents" / "policies" / "tqc_dense_residual.zip", zip_path)
+    shutil.copy(ROOT / "tests" / "data" / "policies" / "tqc_dense_residual.zip", zip_path)
     (tmp_path / "model.yaml").write_text(yaml.safe_dump({"algo": "SAC"}))
     assert algorithm_of_zip(str(zip_path)) == "sac"  # lower case
     with zipfile.ZipFile(zip_path) as z:

@@ -12,7 +12,7 @@ import yaml
 from berry_cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-RESIDUAL_ZIP = ROOT / "agents" / "policies" / "ppo_dense_residual.zip"
+RESIDUAL_ZIP = ROOT / "tests" / "data" / "policies" / "ppo_dense_residual.zip"
 PICK = "berry_env/PickIsolated-v0"
 
 

@@ -163,7 +163,7 @@ def test_the_saved_config_and_the_option_choose_the_hand_over():
         with pytest.raises(ValueError, match="'sideways'"):
             make_policy(STUDENT, env, handover="sideways")
         with pytest.raises(ValueError, match="handover is an option of a berry distill student"):
-            make_policy(str(ROOT / "agents" / "policies" / "ppo_dense_residual.zip"), env, handover="paper")
+            make_policy(str(ROOT / "tests" / "data" / "policies" / "ppo_dense_residual.zip"), env, handover="paper")
         with pytest.raises(ValueError, match="handover"):
             make_policy("baseline", env, handover="paper")
     finally:

@@ -20,13 +20,13 @@ from agents.inference.portable import PortablePolicy, inference_policy, portable
 from agents.inference.residual import N_PHASES, ResidualAgent
 
 ROOT = Path(__file__).resolve().parent.parent
-SHIPPED = ("ppo_dense_residual", "tqc_dense_residual")
+RESIDUAL_POLICIES = ("ppo_dense_residual", "tqc_dense_residual")
 TOLERANCE = 1e-6
 """Largest absolute difference allowed between the portable and torch's actions (in [-1, 1]): float32
 rounding of sums taken in another order is a few 1e-8 to 1.2e-7 (one ulp near 1)."""
 
 # SHA-256 of PortablePolicy.actions (float32) and of PortablePolicy.network_output (float64, before the
-# rounding to float32, which hides most last-bit differences) on fixed_observations, per shipped policy.
+# rounding to float32, which hides most last-bit differences) on fixed_observations, per residual test policy (tests/data/policies/).
 # A retrained policy changes them; nothing else may.
 GOLDEN = {
     "ppo_dense_residual": ["9ec4bc56dfb31c973a74bcb742b8badae0ee742058cdda700b44fb88a5eefb1f", "5dc07d02b60c066aa38be300ee73a44090a1571df31030d6a646210bd81c233f"],
@@ -55,10 +55,10 @@ def _hash(values: np.ndarray) -> str:
 
 
 def _shipped(name):
-    return load_sb3_model(str(ROOT / "agents" / "policies" / f"{name}.zip"))
+    return load_sb3_model(str(ROOT / "tests" / "data" / "policies" / f"{name}.zip"))
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", RESIDUAL_POLICIES)
 def test_shipped_policy_agrees_with_torch_and_matches_its_golden_hash(name):
     model = _shipped(name)
     portable = PortablePolicy(model)
@@ -81,7 +81,7 @@ from stable_baselines3 import PPO
 from agents.inference.portable import PortablePolicy
 out = {}
 for name, algo in (("ppo_dense_residual", PPO), ("tqc_dense_residual", TQC)):
-    model = algo.load(f"agents/policies/{name}.zip", device="cpu")
+    model = algo.load(f"tests/data/policies/{name}.zip", device="cpu")
     policy, obs = PortablePolicy(model), np.load(sys.argv[1] + f"/{name}.npy")
     out[name] = [hashlib.sha256(a.tobytes()).hexdigest() for a in (policy.actions(obs), policy.network_output(obs))]
 print(json.dumps(out))
@@ -91,7 +91,7 @@ print(json.dumps(out))
 @pytest.mark.slow
 def test_portable_actions_are_the_same_bits_under_every_kernel_choice(tmp_path):
     """Separate processes with the settings of ``VARIANTS`` give the golden hashes."""
-    for name in SHIPPED:
+    for name in RESIDUAL_POLICIES:
         np.save(tmp_path / f"{name}.npy", fixed_observations(_shipped(name).observation_space))
     procs = []
     for extra in VARIANTS:
@@ -205,7 +205,7 @@ def test_unsupported_policies_raise_a_value_error_naming_why():
 
 def test_make_policy_is_portable_by_default_and_torch_on_request(monkeypatch):
     env = gym.make("berry_env/PickDense-v0")
-    path = str(ROOT / "agents" / "policies" / "tqc_dense_residual.zip")
+    path = str(ROOT / "tests" / "data" / "policies" / "tqc_dense_residual.zip")
     try:
         monkeypatch.delenv("BERRY_POLICY_BACKEND", raising=False)
         agent = make_policy(path, env)

@@ -81,6 +81,7 @@ def test_the_evaluator_and_the_command_resolve_names_in_the_registry(clean_regis
 
 def test_a_shipped_name_is_resolved_into_what_to_build():
     policies = ROOT / "agents" / "policies"
+    fixtures = ROOT / "tests" / "data" / "policies"  # the residual test policies
     student = registry.resolve_policy(str(policies / "student_dense_cameras.zip"))
     assert (student.kind, student.algorithm, student.history, student.handover) == ("student", "ppo", 8, "paper_bottom_view")
     assert student.env_kwargs == {"obs_mode": "cameras"} and student.residual is None
@@ -88,18 +89,18 @@ def test_a_shipped_name_is_resolved_into_what_to_build():
     residual = registry.resolve_policy(str(policies / "ppo_dense_privileged_backoff.zip"))
     assert residual.kind == "residual" and residual.env_kwargs == {"obs_mode": "privileged"}
     assert residual.residual == {"scale": 0.3, "base": "oracle", "gate": "after_backoff", "opening": True}
-    tqc = registry.resolve_policy(str(policies / "tqc_dense_residual.zip"))
+    tqc = registry.resolve_policy(str(fixtures / "tqc_dense_residual.zip"))
     assert (tqc.kind, tqc.algorithm, tqc.residual["base"]) == ("residual", "tqc", "controller")
     camera = registry.resolve_policy("baseline-camera", {"controller_overrides": None})
     assert (camera.kind, camera.env_kwargs, camera.options) == ("factory", {"obs_mode": "camera"}, {})
-    rllib = registry.resolve_policy(str(policies / "rllib_ppo_isolated" / "checkpoint"))
+    rllib = registry.resolve_policy(str(fixtures / "rllib_ppo_isolated" / "checkpoint"))
     assert rllib.kind == "rllib"
     with pytest.raises(ValueError, match=r"handover is an option of a berry distill student"):
-        registry.resolve_policy(str(policies / "ppo_dense_residual.zip"), {"handover": "paper"})
+        registry.resolve_policy(str(fixtures / "ppo_dense_residual.zip"), {"handover": "paper"})
     with pytest.raises(ValueError, match=r"handover must be one of \['none', 'paper', 'paper_bottom_view'\], got 'later'"):
         registry.resolve_policy(str(policies / "student_dense_cameras.zip"), {"handover": "later"})
     with pytest.raises(ValueError, match=r"unknown policy backend 'gpu'"):
-        registry.resolve_policy(str(policies / "ppo_dense_residual.zip"), {"backend": "gpu"})
+        registry.resolve_policy(str(fixtures / "ppo_dense_residual.zip"), {"backend": "gpu"})
 
 
 def test_an_evaluation_reads_a_models_saved_config_once(monkeypatch):
@@ -169,7 +170,7 @@ def test_a_model_zip_goes_through_the_portable_backend(pick_env, monkeypatch):
     from agents.inference.residual import ResidualAgent
 
     monkeypatch.delenv("BERRY_POLICY_BACKEND", raising=False)
-    path = ROOT / "agents" / "policies" / "ppo_dense_residual.zip"
+    path = ROOT / "tests" / "data" / "policies" / "ppo_dense_residual.zip"
     agent = make_policy(str(path), pick_env)
     assert isinstance(agent, ResidualAgent) and isinstance(agent.model, PortablePolicy)
     assert isinstance(make_policy(str(path.with_suffix("")), pick_env), ResidualAgent)  # PATH for PATH.zip

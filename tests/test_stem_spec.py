@@ -153,3 +153,28 @@ def test_the_oracle_aimed_by_the_cameras_is_the_camera_students_teacher(make_env
     assert teacher["teacher"] == "oracle" and teacher["teacher_options"] == CAMERAS_ORACLE_OPTIONS
     with pytest.raises(ValueError, match="'oracle-cameras' needs a Pick env with obs_mode='cameras'"):
         make_policy("oracle-cameras", make_env("berry_env/PickDense-v0", obs_mode="camera"))
+
+
+SHIPPABLE_SHARE = 0.9
+"""The least share of a shipped learned policy's damage-free picks that are shippable."""
+
+
+def test_every_shipped_learned_policy_makes_nine_in_ten_of_its_picks_shippable():
+    """The committed bench (``results/bench/bench.json``) runs every shipped SB3 policy
+    (``agents/policies/*.zip``), and on each env at least 90 % of each one's damage-free picks are
+    shippable (5-15 mm of stem).  A policy that picks none of an env's episodes has nothing to
+    grade there."""
+    import json
+
+    from agents.inference.registry import shipped_policies
+
+    root = Path(__file__).resolve().parents[1]
+    bench = json.loads((root / "results" / "bench" / "bench.json").read_text(encoding="utf-8"))
+    shipped = {path.stem for path in shipped_policies()}
+    rows = [row for row in bench["rows"] if row["policy"] in shipped]
+    assert {row["policy"] for row in rows} == shipped, "the committed bench does not run every shipped policy"
+    for row in rows:
+        picks = sum(e["damage_free_success"] for e in row["episodes_detail"])
+        shippable = sum(e["shippable_success"] for e in row["episodes_detail"])
+        assert shippable >= SHIPPABLE_SHARE * picks, (
+            f"{row['policy']} on {row['env_id']}: {shippable} shippable of {picks} damage-free picks")
