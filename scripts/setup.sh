@@ -25,7 +25,12 @@ fi
 # constraints.txt pins what an episode's bits depend on (NumPy, PyBullet, Gymnasium, SB3) to the
 # versions of the golden hashes and the committed results; CONSTRAINTS="" installs the newest instead
 CONSTRAINTS="${CONSTRAINTS-constraints.txt}"
-"${PIP[@]}" install ${CONSTRAINTS:+-c "$CONSTRAINTS"} -e ".[train,test,render,zoo,bench,ray,datasets]"
+"${PIP[@]}" install ${CONSTRAINTS:+-c "$CONSTRAINTS"} -e ".[train,test,render,zoo,bench,ray,datasets,offline]"
+# the offline extra's d3rlpy 2.8.0 brings gym 0.26.2, whose import prints a notice that gym is
+# unmaintained to stderr (on some of berry's error paths too, which are then no longer one line)
+# where gym-notices is installed; gym itself runs without it (its import tries the notice and
+# goes on), so it is removed: `pip check` then names gym-notices as missing
+"${PIP[@]}" uninstall -y gym-notices
 # robomimic 0.3.0, for the test that reads `berry export`'s HDF5 back with robomimic's own
 # SequenceDataset: without its dependencies, because PyPI's torchvision 0.28.0 is a CUDA build that
 # does not load on the CPU torch (docs/datasets.md).  The two modules the reader needs
