@@ -18,8 +18,8 @@ base (``--base``: the paper's controller, the default, or the privileged oracle)
   the result does not depend on how episodes are split over workers);
 
 each compared with the plain base episode by episode (``paired_comparison``).  Then the
-corrections of the mount's motion by the residual models ``--measure`` (default: every shipped
-residual policy on that base) are measured over ``--measure-episodes`` of the same episodes: the
+corrections of the mount's motion by the residual models ``--measure`` (default: every residual
+policy in the repository on that base, shipped or a test policy: ``cpu_variants.policy_zips``) are measured over ``--measure-episodes`` of the same episodes: the
 mean absolute correction, as a share of its range and in mm/s.
 """
 
@@ -37,17 +37,16 @@ import numpy as np
 import berry_env  # noqa: F401  (registers the ids)
 from agents.inference.algorithms import model_config
 from agents.evaluation.bench import BENCH_SEED
-from agents.inference.registry import shipped_policies
 from agents.evaluation import format_paired, paired_comparison, run_episode
 from agents.inference.registry import build_policy, make_policy, resolve_policy
 from agents.inference.residual import RESIDUAL_DIMS, ResidualAgent
 
 RESIDUAL_SCALE = 0.3
-"""[-] correction scale of the perturbed runs: the shipped policies' ``residual_scale``."""
+"""[-] correction scale of the perturbed runs: the residual policies' ``residual_scale``."""
 
 DEFAULT_SIGMA = 0.0175
 """[-] default noise std per axis, as a share of the correction range: Gaussian noise of this std
-has a mean absolute value of 0.014, the shipped TQC policy's mean correction (measured)."""
+has a mean absolute value of 0.014, the TQC residual's mean correction (measured)."""
 
 
 class _Noise:
@@ -144,7 +143,7 @@ def main(argv=None) -> int:
     parser.add_argument("--base", default="controller", choices=sorted(BASE_POLICIES))
     parser.add_argument("--scale", type=float, default=RESIDUAL_SCALE)
     parser.add_argument("--measure", nargs="*", default=None,
-                        help="residual model zips whose corrections to measure (default: the shipped ones)")
+                        help="residual model zips whose corrections to measure (default: the repository's on --base)")
     args = parser.parse_args(argv)
     if not (np.isfinite(args.sigma) and args.sigma > 0):
         raise SystemExit(f"--sigma must be a finite number > 0, got {args.sigma}")
@@ -173,8 +172,11 @@ def main(argv=None) -> int:
                      "vs_base": c, "episodes_differing": differ})
         vs = "-" if sigma is None else format_paired(c)
         print(f"| {name} | {picks}/{len(recs)} = {picks / len(recs):.1%} | {vs} | {differ} |")
-    if args.measure is None:  # the shipped residual policies on this base
-        measured = [p for p in shipped_policies() if model_config(str(p)).get("residual_base", "controller") == args.base]
+    if args.measure is None:  # the repository's residual policies on this base
+        from cpu_variants import policy_zips
+
+        measured = [p for p in policy_zips() if model_config(str(p)).get("residual", False)
+                    and model_config(str(p)).get("residual_base", "controller") == args.base]
     else:
         measured = [Path(p) for p in args.measure]
     measure_seeds = seeds[:args.measure_episodes]
