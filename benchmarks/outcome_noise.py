@@ -175,8 +175,9 @@ def main(argv=None) -> int:
     if args.measure is None:  # the repository's residual policies on this base
         from cpu_variants import policy_zips
 
-        measured = [p for p in policy_zips() if model_config(str(p)).get("residual", False)
-                    and model_config(str(p)).get("residual_base", "controller") == args.base]
+        configs = {p: model_config(str(p)) for p in policy_zips()}
+        measured = [p for p, c in configs.items() if c.get("residual", False)
+                    and c.get("residual_base", "controller") == args.base]
     else:
         measured = [Path(p) for p in args.measure]
     measure_seeds = seeds[:args.measure_episodes]
