@@ -64,7 +64,10 @@ speed, with no sideways motion, until the target is back within half of this, an
 Ours: without it, such targets were carried up to 140 mm and the gripper wedged until the time
 limit.  Over 200 PickDense episodes (seeds 4,000,000+, with ``RISE_LATERAL``) no back-off
 and back-offs at 20, 30, 40 and 60 mm gave 178, 185, 182, 185 and 178 damage-free picks."""
-_BACKOFF_SPEED = 0.5  # [-] the descent while backing off, as a fraction of the search speed (ours)
+BACKOFF_SPEED = 0.5
+"""[-] the descent while backing off (a lifted target, or both camera streams lost), as a fraction of
+the mount's search speed: 0.05 m/s.  Ours, set with ``LIFT_BACKOFF``; the paper's controller backs
+off at the same speed (``configs/baseline.yaml``'s ``back_off_when_lost_s``)."""
 RECENT_DETECTION = 0.3
 """[s] with ``target_from="cameras"``, a container-camera detection at most this old is used, else
 the platform camera's latest.  Ours: the streams' default error correlation time
@@ -125,7 +128,7 @@ class OraclePolicy:
         the peduncle's lean and the target's lift still come from the simulator.
         ``back_off_when_lost`` [s] (with ``target_from="cameras"``; 0, the default: never): while
         both streams' latest reports are older than this and the fingers are not closing, go down
-        at ``_BACKOFF_SPEED`` with no sideways motion, so that a target knocked from where it hangs
+        at ``BACKOFF_SPEED`` with no sideways motion, so that a target knocked from where it hangs
         can swing back and be seen again (a decision the student can make: the reports' ages are
         in its observation)."""
         if target_from not in TARGET_SOURCES:
@@ -201,7 +204,7 @@ class OraclePolicy:
         aim = self.cut_aim(error)
         action = np.zeros(5, dtype=np.float32)
         if self.back_off_when_lost and not self._closing and self._streams_lost():
-            action[:3] = (0.0, 0.0, -_BACKOFF_SPEED)  # the servo as it is: open stays open, closed stays closed
+            action[:3] = (0.0, 0.0, -BACKOFF_SPEED)  # the servo as it is: open stays open, closed stays closed
             action[3] = servo if self._opened else -1.0
             action[4] = -1.0
             return action, state
@@ -227,7 +230,7 @@ class OraclePolicy:
             self._backing = lift > (LIFT_BACKOFF / 2.0 if self._backing else LIFT_BACKOFF)
             self._backed_off = self._backed_off or self._backing
             if self._backing:
-                action[:3] = (0.0, 0.0, -_BACKOFF_SPEED)
+                action[:3] = (0.0, 0.0, -BACKOFF_SPEED)
                 action[3], action[4] = servo, -1.0
                 return action, state
         settled = pm.norm(w.mount_velocity) < _SETTLED_SPEED

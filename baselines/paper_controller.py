@@ -36,10 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
+from baselines.oracle import BACKOFF_SPEED
 from berry_env import portable_math as pm
 from berry_env.config import config_dir, load_yaml, require_finite_numbers
-from berry_env.observation import (CAMERA, CONTAINER_CAMERA, STATE, decode_camera, decode_container_camera,
-                                   decode_observation)
+from berry_env.observation import (CAMERA, CAMERA_AGE_SCALE, CONTAINER_CAMERA, STATE, decode_camera,
+                                   decode_container_camera, decode_observation)
 from berry_env.gripper.geometry import DEFAULT_GEOMETRY, GripperGeometry
 from berry_env.gripper.kinematics import finger_angle, servo_angle_for_opening
 from berry_env.perception.ir_sensor import IRCalibration, IRSensorSpec
@@ -82,6 +83,12 @@ class ControllerConfig:
     z_tolerance_mm: float
     camera_weight_power: float
     camera_forgetting: float
+    back_off_when_lost_s: float
+    """[s] while it approaches and searches on ``obs_mode="cameras"`` observations, the controller
+    descends at half the mount's search speed whenever both camera streams' latest reports are
+    older than this (their ``camera_age`` and ``container_age``), so that a berry the fingers
+    pushed aside can swing back into view (the back-off of ``oracle-cameras``'s
+    ``back_off_when_lost``); 0 (the default) never.  It needs ``bottom_view``."""
     stem_d_max: str
     """Where the stem move (Eq. 12-13) takes D_max from: ``first_look`` (the camera's detection the
     episode starts from, the paper's) or ``bottom_view`` (the container camera's latest detection,
@@ -104,6 +111,9 @@ class ControllerConfig:
         if choice not in STEM_D_MAX_SOURCES:
             raise ValueError(f"controller setting stem_d_max must be one of {list(STEM_D_MAX_SOURCES)}, got {choice!r}")
         require_finite_numbers(values, "controller setting")
+        if not 0.0 <= values["back_off_when_lost_s"] < CAMERA_AGE_SCALE:
+            raise ValueError(f"controller setting back_off_when_lost_s must be >= 0 s and below the observation's "
+                             f"{CAMERA_AGE_SCALE} s age scale, got {values['back_off_when_lost_s']!r}")
         return cls(**values, stem_d_max=choice)
 
 
@@ -172,6 +182,9 @@ class PaperController:
         self.bottom_view = bool(bottom_view)
         if self.bottom_view and not self.camera_stream:
             raise ValueError("PaperController(bottom_view=True) also needs camera_stream=True (obs_mode='cameras')")
+        if self.config.back_off_when_lost_s and not self.bottom_view:
+            raise ValueError("controller setting back_off_when_lost_s needs both cameras' reports "
+                             "(PaperController(bottom_view=True), obs_mode='cameras')")
         self.geometry = geometry
         self.ir_spec = ir_spec or IRSensorSpec()
         self.calibration = calibration or IRCalibration.device(self.ir_spec)
@@ -262,7 +275,9 @@ class PaperController:
         v = np.zeros(3)
         cut = False
         st.time_in_phase += self.dt
-        if st.phase == Phase.APPROACH:
+        if st.phase in (Phase.APPROACH, Phase.SEARCH) and self._streams_lost(obs):
+            v[2] = -BACKOFF_SPEED * self.action_scale  # the oracle's descent
+        elif st.phase == Phase.APPROACH:
             v[:2] = np.clip(-aim[:2] * 4.0, -self.action_scale, self.action_scale)
             servo_ready = abs(o["servo_angle"] - servo_target) < math.radians(1.0)
             if servo_ready and pm.hypot(float(aim[0]), float(aim[1])) < mm(c.centre_tolerance_mm):
@@ -305,6 +320,12 @@ class PaperController:
         action[3] = servo_cmd
         action[4] = 1.0 if cut else -1.0
         return action
+
+    def _streams_lost(self, obs: np.ndarray) -> bool:
+        """Whether both camera streams' latest reports are older than ``back_off_when_lost_s`` (never,
+        where that is 0)."""
+        wait = self.config.back_off_when_lost_s
+        return bool(wait) and decode_camera(obs)["age"] > wait and decode_container_camera(obs)["age"] > wait
 
     def _fused_aim(self, st: _EnvState, obs: np.ndarray, disp: np.ndarray) -> np.ndarray:
         """[m] gripper origin minus the fused estimate of the target's shoulder centre: the first

@@ -21,3 +21,6 @@ camera_forgetting: 0.0        # share of the older detections' weight dropped at
 # D_max of the stem move (Eq. 12-13): first_look (the camera's detection the episode starts from, the
 # paper's) or bottom_view (the container camera's latest detection, Fig. 11(b); obs_mode="cameras")
 stem_d_max: first_look
+# while both camera streams' latest reports are older than this [s] (obs_mode="cameras"; 0 = never),
+# descend at half the search speed until one sees the berry again, as the oracle-cameras teacher does
+back_off_when_lost_s: 0.0

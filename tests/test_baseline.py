@@ -283,3 +283,44 @@ def test_the_camera_aimed_oracle_backs_off_while_both_streams_are_lost():
     with pytest.raises(ValueError, match="back_off_when_lost"):
         OraclePolicy(env, back_off_when_lost=0.5)
     env.close()
+
+
+def test_the_controller_on_both_cameras_backs_off_while_both_streams_are_lost():
+    """``back_off_when_lost_s``: while it approaches or searches and both cameras' reports are
+    older than that, the controller descends at the oracle's back-off speed, without moving
+    sideways or cutting; a fresh report from either camera, an alignment under way, or the
+    setting at 0 (the default) leaves it as it was.  It needs both cameras; a bad value is refused
+    by name."""
+    from baselines.oracle import BACKOFF_SPEED
+    from berry_env.observation import CAMERA, CONTAINER_CAMERA
+
+    def cameras_obs(camera_age: float, container_age: float) -> np.ndarray:
+        o = np.zeros(CONTAINER_CAMERA.stop, dtype=np.float32)
+        o[:DEFAULT_OBS_SIZE] = _obs(disp=(0.004, 0.0, -0.08))
+        o[CAMERA["camera_displacement"]] = np.array([0.004, 0.0, -0.08]) / DISPLACEMENT_SCALE
+        o[CAMERA["camera_hidden"]] = 0.2
+        o[CAMERA["camera_age"]] = camera_age
+        o[CONTAINER_CAMERA["container_age"]] = container_age
+        o[CONTAINER_CAMERA["container_hidden"]] = 1.0
+        return o
+
+    def first_action(back_off: float, obs: np.ndarray, phase: Phase = Phase.APPROACH) -> np.ndarray:
+        ctl = PaperController(ControllerConfig.load(back_off_when_lost_s=back_off), camera_stream=True,
+                              bottom_view=True)
+        ctl.reset(0)
+        ctl._states[0].phase = phase
+        return ctl.predict(obs)[0]
+
+    lost = cameras_obs(0.6, 0.6)
+    for phase in (Phase.APPROACH, Phase.SEARCH):
+        action = first_action(0.5, lost, phase)
+        assert action[2] == pytest.approx(-BACKOFF_SPEED) and np.all(action[:2] == 0) and action[4] < 0
+    assert first_action(0.0, lost)[0] < 0  # off: it moves under the detection as before
+    assert first_action(0.5, cameras_obs(0.1, 0.6))[0] < 0  # the platform camera sees it
+    assert first_action(0.5, cameras_obs(0.6, 0.1))[2] >= 0  # the container camera sees it
+    assert first_action(0.5, lost, Phase.ALIGN)[2] == 0  # aligning on the IR sensors: no back-off
+    with pytest.raises(ValueError, match="back_off_when_lost_s needs both cameras"):
+        PaperController(ControllerConfig.load(back_off_when_lost_s=0.5), camera_stream=True)
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match=f"back_off_when_lost_s must be >= 0 s .* got {bad}"):
+            ControllerConfig.load(back_off_when_lost_s=bad)

@@ -121,8 +121,8 @@ def test_the_bottom_view_hand_over_needs_the_container_camera(make_env):
 
 def test_the_controller_on_both_cameras_reads_the_bottom_view(make_env):
     """``baseline-cameras`` runs on ``obs_mode="cameras"`` (its spec asks for it), searches centred
-    on the container camera's detection where it has a recent one, and moves its stem on that
-    camera's D_max; on another observation it is refused by name."""
+    on the container camera's detection where it has a recent one, moves its stem on that camera's
+    D_max and backs off while both streams are lost; on another observation it is refused by name."""
     from agents.inference.registry import resolve_policy
     from berry_env.observation import CONTAINER_CAMERA, DISPLACEMENT_SCALE
 
@@ -131,6 +131,8 @@ def test_the_controller_on_both_cameras_reads_the_bottom_view(make_env):
     env = make_env("berry_env/PickDense-v0", obs_mode="cameras")
     ctl = make_policy("baseline-cameras", env)
     assert ctl.bottom_view and ctl.camera_stream and ctl.config.stem_d_max == "bottom_view"
+    assert ctl.config.back_off_when_lost_s == 0.5  # the back-off of oracle-cameras
+    assert make_policy("baseline", env).config.back_off_when_lost_s == 0.0  # the paper's controller: none
     assert make_policy("baseline-cameras", env, controller_overrides={"stem_d_max": "first_look"}).config.stem_d_max \
         == "first_look"
     obs = np.zeros(CONTAINER_CAMERA.stop)

@@ -78,13 +78,14 @@ camera_baseline_policy.env_kwargs = {"obs_mode": "camera"}
 def cameras_baseline_policy(env, controller_overrides: dict | None = None):
     """The paper's controller on both cameras, for a Pick env with ``obs_mode="cameras"``: its
     approach re-targeted on the platform camera's stream, its search centred on the container
-    camera's bottom view where it has a recent detection, its stem move on that camera's D_max
-    (``stem_d_max: bottom_view``, unless ``controller_overrides`` say otherwise)."""
+    camera's bottom view where it has a recent detection, its stem move on that camera's D_max,
+    backing off while both streams are lost as its camera-aimed teacher twin does
+    (``CAMERAS_BASELINE_OVERRIDES``, unless ``controller_overrides`` say otherwise)."""
     from baselines import ControllerConfig, PaperController
 
     inner = env.unwrapped
     require_obs_mode(env, "baseline-cameras", "cameras")
-    config = ControllerConfig.load(**{"stem_d_max": "bottom_view", **(controller_overrides or {})})
+    config = ControllerConfig.load(**{**CAMERAS_BASELINE_OVERRIDES, **(controller_overrides or {})})
     return PaperController(config, geometry=inner.geometry, ir_spec=inner.ir_spec,
                            calibration=inner.ir_sensors.calibration, camera_stream=True, bottom_view=True)
 
@@ -117,6 +118,15 @@ backing off while both streams have reported nothing for 0.5 s (five images at 1
 errors' 0.3 s correlation time and the 0.1 s latency; ``OraclePolicy``'s ``back_off_when_lost``)."""
 
 
+CAMERAS_BASELINE_OVERRIDES = {"stem_d_max": "bottom_view",
+                              "back_off_when_lost_s": CAMERAS_ORACLE_OPTIONS["back_off_when_lost"]}
+"""The ``configs/baseline.yaml`` overrides of ``baseline-cameras``: the stem move's D_max from the
+container camera (Fig. 11(b)'s bottom view), and the back-off of ``oracle-cameras`` (0.5 s) while
+both streams are lost, so that the scripted row on the student's sensors recovers a knocked
+target as the student's teacher does (``docs/experiments.md``, "The controller on both cameras
+backs off too")."""
+
+
 def cameras_oracle_policy(env):
     """The oracle aimed by the cameras (``CAMERAS_ORACLE_OPTIONS``), on ``obs_mode="cameras"``: the
     camera student's teacher, a privileged reference that knows the target's position only as the
@@ -128,5 +138,5 @@ def cameras_oracle_policy(env):
 cameras_oracle_policy.env_kwargs = {"obs_mode": "cameras"}
 
 
-__all__ = ["CAMERAS_ORACLE_OPTIONS", "require_obs_mode", "HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy",
+__all__ = ["CAMERAS_BASELINE_OVERRIDES", "CAMERAS_ORACLE_OPTIONS", "require_obs_mode", "HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy",
            "cameras_baseline_policy", "cameras_oracle_policy", "oracle_policy"]
