@@ -17,7 +17,8 @@ env kwargs it needs, a student's history and hand-over, a residual model's base)
   which its spec's ``env_kwargs`` ask for.  Option ``controller_overrides``.
 * ``baseline-cameras``: the same on both cameras (``obs_mode="cameras"``): its search centred on the
   container camera's bottom view where it has a recent detection, its stem move on that camera's
-  D_max (``stem_d_max: bottom_view``).  Option ``controller_overrides``.
+  D_max, backing off while both streams are lost (``agents.inference.scripted.CAMERAS_BASELINE_OVERRIDES``).
+  Option ``controller_overrides``.
 * ``random``: uniform random actions.
 * ``oracle``: the privileged scripted reference (``baselines.oracle.OraclePolicy``), which reads
   the simulator's state.  Options (SI): ``stem_length``, ``margin``, ``hold_tolerance``,

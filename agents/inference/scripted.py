@@ -138,5 +138,6 @@ def cameras_oracle_policy(env):
 cameras_oracle_policy.env_kwargs = {"obs_mode": "cameras"}
 
 
-__all__ = ["CAMERAS_BASELINE_OVERRIDES", "CAMERAS_ORACLE_OPTIONS", "require_obs_mode", "HarvestBaseline", "RandomPolicy", "baseline_policy", "camera_baseline_policy",
-           "cameras_baseline_policy", "cameras_oracle_policy", "oracle_policy"]
+__all__ = ["CAMERAS_BASELINE_OVERRIDES", "CAMERAS_ORACLE_OPTIONS", "require_obs_mode", "HarvestBaseline",
+           "RandomPolicy", "baseline_policy", "camera_baseline_policy", "cameras_baseline_policy",
+           "cameras_oracle_policy", "oracle_policy"]

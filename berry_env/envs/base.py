@@ -122,10 +122,10 @@ OBS_MODES = tuple(OBSERVATION_MODES)
 
 EPISODE_SENSOR_KEYS = (
     "camera_rate_hz", "camera_latency_s", "camera_correlation_time_s", "camera_max_hidden", "camera_model",
-    "camera_hand_eye_sigma_mm", "container_camera_offset_sigma_mm", "camera_miss_rate", "camera_false_positive_rate",
-    "camera_gate_mm", "camera_track_gain", "camera_gate_growth_mm_s", "camera_gate_max_mm", "camera_track_reset_s",
-    "camera_reacquire_mm", "camera_score_sigma", "arm_sigma_mm", "camera_neighbour_candidates", "camera_reidentification",
-    "camera_appearance_sigma", "camera_appearance_gate_mm",
+    "camera_hand_eye_sigma_mm", "container_camera_offset_sigma_mm", "camera_miss_rate",
+    "camera_false_positive_rate", "camera_gate_mm", "camera_track_gain", "camera_gate_growth_mm_s",
+    "camera_gate_max_mm", "camera_track_reset_s", "camera_reacquire_mm", "camera_score_sigma", "arm_sigma_mm",
+    "camera_neighbour_candidates", "camera_reidentification", "camera_appearance_sigma", "camera_appearance_gate_mm",
 )
 """The sensor keys ``reset(options=...)`` takes beside the scene's, for that episode alone (the
 cameras' model and streams; domain randomisation draws them per episode).  The IR sensors' keys

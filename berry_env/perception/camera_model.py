@@ -21,9 +21,10 @@ target's exact hidden fraction, and the mount's position is exact.
    detection nearest its track (its last report, or a share ``track_gain`` of the way to it;
    the first look before the first) within ``gate``, and none if none lies within it (with
    ``gate_growth`` above 0 the gate widens while no detection is reported, up to ``gate_max``;
-   by default it is fixed).  So a ripe neighbour is reported in the target's place when its detection lies nearer the track
-   than the target's: the more it overlaps the target (the nearer their centres in the image)
-   and the more the target is hidden (missed, or detected with a larger error), the likelier
+   by default it is fixed).  So a ripe neighbour is reported in the target's place when its
+   detection lies nearer the track than the target's: the more it overlaps the target (the
+   nearer their centres in the image) and the more the target is hidden (missed, or detected
+   with a larger error), the likelier
    (under a widening gate, also one farther off while the track coasts;
    ``neighbour_candidates=False`` leaves the neighbours out, and ``reidentification="perfect"``
    reports the target's own detection whenever there is one, both ablation switches;
@@ -141,8 +142,9 @@ class CameraModelSpec:
     track_reset: float = 1.0
     """[s] after this long without a report, the stream's track returns to the first look's
     centre (where the target was seen hanging at rest, before the gripper came near) and stays
-    there until a detection within the gate is reported; 0: off (the tracker before).  Ours: a berry that the gripper
-    knocks from where it hangs swings back to it once the gripper draws back, and is near rest
+    there until a detection within the gate is reported; 0: off (the tracker before).  Ours: a
+    berry that the gripper knocks from where it hangs swings back to it once the gripper draws
+    back, and is near rest
     after about two swings of its peduncle (0.45-0.67 s each for PickDense's 50-110 mm: 1 s), so
     a track lost for longer is better placed where the berry hangs than where it was last seen.
     Knocked targets are how the tracker loses them: ``python benchmarks/knocked_targets.py``."""
@@ -215,8 +217,8 @@ class CameraModelSpec:
             raise ValueError(f"camera model: neighbour_candidates = {self.neighbour_candidates!r} must be True or False")
         if self.name not in CAMERA_MODELS:
             raise ValueError(f"camera model: name = {self.name!r} must be one of {list(CAMERA_MODELS)}")
-        for field in ("hand_eye_sigma", "container_offset_sigma", "gate", "gate_growth", "gate_max", "track_reset", "reacquire",
-                      "score_sigma", "arm_sigma", "appearance_sigma", "appearance_gate"):
+        for field in ("hand_eye_sigma", "container_offset_sigma", "gate", "gate_growth", "gate_max", "track_reset",
+                      "reacquire", "score_sigma", "arm_sigma", "appearance_sigma", "appearance_gate"):
             value = getattr(self, field)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
                     and value >= 0):
@@ -345,30 +347,30 @@ def only_within(points: list[np.ndarray], track: np.ndarray, radius: float) -> i
     return inside[0] if len(inside) == 1 else -1
 
 
+def _least_within(costs, limit: float) -> int:
+    """Index of the least of ``costs`` (None for a candidate left out) that is at most ``limit``,
+    or -1 if none is (the first of equals)."""
+    best, best_d = -1, limit
+    for i, d in enumerate(costs):
+        if d is not None and d <= best_d and (best < 0 or d < best_d):
+            best, best_d = i, d
+    return best
+
+
 def nearest_in_appearance(points: list[np.ndarray], descriptors: list[np.ndarray], track: np.ndarray,
                           track_descriptor: np.ndarray, gate: float, threshold: float) -> int:
     """Index of the point in ``points`` [m] within ``gate`` [m] of ``track`` [m] whose descriptor
     in ``descriptors`` lies nearest ``track_descriptor``, or -1 if none does within ``threshold``
     (squared distance per dimension, ``CameraModelSpec.appearance_threshold``; the first of equals)."""
-    best, best_d = -1, threshold * len(track_descriptor)
-    for i, (p, x) in enumerate(zip(points, descriptors)):
-        if float(pm.norm(p - track)) > gate:
-            continue
-        d = float(pm.dot(x - track_descriptor, x - track_descriptor))
-        if d <= best_d and (best < 0 or d < best_d):
-            best, best_d = i, d
-    return best
+    costs = (None if float(pm.norm(p - track)) > gate else float(pm.dot(x - track_descriptor, x - track_descriptor))
+             for p, x in zip(points, descriptors))
+    return _least_within(costs, threshold * len(track_descriptor))
 
 
 def nearest_within(points: list[np.ndarray], track: np.ndarray, gate: float) -> int:
     """Index of the point in ``points`` [m] nearest ``track`` [m], or -1 if none lies within
     ``gate`` [m] (the first of equals)."""
-    best, best_d = -1, gate
-    for i, p in enumerate(points):
-        d = float(pm.norm(p - track))
-        if d <= best_d and (best < 0 or d < best_d):
-            best, best_d = i, d
-    return best
+    return _least_within((float(pm.norm(p - track)) for p in points), gate)
 
 
 __all__ = ["APPEARANCE_DIMS", "APPEARANCE_SMOOTHING", "CAMERA_MODELS", "CANDIDATE_REACH", "CONTAINER",
