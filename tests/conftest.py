@@ -6,7 +6,13 @@ import pytest
 import berry_env
 
 
-@pytest.fixture(params=berry_env.ENV_IDS)
+FAST_TIER_ENV_IDS = ("berry_env/PickDense-v0", berry_env.HARVEST_ENV_ID)
+"""The env ids the fast tier (``-m "not slow"``) runs an ``env_id`` test on: one of each env class,
+the Pick one on its densest scene; the full suite runs every id."""
+
+
+@pytest.fixture(params=[env if env in FAST_TIER_ENV_IDS else pytest.param(env, marks=pytest.mark.slow)
+                        for env in berry_env.ENV_IDS])
 def env_id(request):
     return request.param
 

@@ -324,6 +324,7 @@ def test_the_default_descriptor_confuses_a_neighbour_for_the_target_in_a_fifth_o
     assert pairwise_error(0.6) < 0.01 < default < pairwise_error(1.45, hidden=0.6)
 
 
+@pytest.mark.slow
 def test_appearance_reidentification_keeps_the_target_where_neighbours_overlap():
     """``camera_reidentification="appearance"``: with a near-exact descriptor, the streams report the
     target's own detection in more of the images that see it than the tracker does in the same

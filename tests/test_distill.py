@@ -201,6 +201,7 @@ def test_teacher_options_reach_the_oracle(tmp_path):
         distill.load_config(_config(tmp_path, close_margin_steps="cut"))
 
 
+@pytest.mark.slow
 def test_the_student_standardises_its_inputs_by_the_teachers_first_round(tmp_path):
     """After round 0 the student's extractor holds that round's input mean and spread; later rounds
     keep them; the saved student carries them and its portable actions are its torch actions."""
@@ -264,6 +265,7 @@ def test_teacher_noise_moves_the_rollouts_reproducibly(tmp_path):
         distill.load_config(_config(tmp_path, teacher_noise=2))
 
 
+@pytest.mark.slow
 def test_a_run_continues_another_with_other_training_envs(tmp_path):
     """``continue_from`` starts from the other run's last round (its data, student and generator
     state), counts its rounds on from there, leaves that run as it was, and refuses a run whose

@@ -88,6 +88,7 @@ def test_berry_train_runs_rllib_checkpoints_resumes_and_the_policy_plays(tmp_pat
     assert [e["episode_hash"] for e in sampled[0]] != [e["episode_hash"] for e in result["episodes_detail"]]
 
 
+@pytest.mark.slow
 def test_the_committed_rllib_policy_picks_isolated_berries():
     """The committed checkpoint (tests/data/policies/, docs/cluster.md): sampled as RLlib trains and evaluates it, it
     picked 197 of the 200 held-out episodes of seeds 2,000,000+, 19 of the first 20."""

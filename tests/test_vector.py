@@ -39,6 +39,7 @@ def _gymnasium_rollout(worker) -> list:
         envs.close()
 
 
+@pytest.mark.slow
 def test_polling_async_worker_gives_the_stock_workers_episodes():
     stock = _gymnasium_rollout(None)
     assert any(np.any(t) for t in stock[3::4]), "the forced cut should end an episode"
@@ -158,6 +159,7 @@ def test_a_worker_that_cannot_build_its_env_is_named_with_its_error():
     assert set(mp.active_children()) == before
 
 
+@pytest.mark.slow
 def test_berry_train_names_a_misspelt_env_kwarg(tmp_path, capsys):
     from agents.training.train import main
 
