@@ -24,10 +24,10 @@ target's exact hidden fraction, and the mount's position is exact.
    by default it is fixed).  So a ripe neighbour is reported in the target's place when its
    detection lies nearer the track than the target's: the more it overlaps the target (the
    nearer their centres in the image) and the more the target is hidden (missed, or detected
-   with a larger error), the likelier
-   (under a widening gate, also one farther off while the track coasts;
-   ``neighbour_candidates=False`` leaves the neighbours out, and ``reidentification="perfect"``
-   reports the target's own detection whenever there is one, both ablation switches;
+   with a larger error), the likelier (under a widening gate, also one farther off while the
+   track coasts; ``neighbour_candidates=False`` leaves the neighbours out, and
+   ``reidentification="perfect"`` reports the target's own detection whenever there is one,
+   both ablation switches;
    ``reidentification="appearance"`` gives every detection a re-identification descriptor and
    reports the one within ``appearance_gate`` whose descriptor lies nearest the track's);
 3. *a detector score* instead of the exact hidden fraction: ``1 - hidden + score_sigma x n``,
@@ -144,9 +144,9 @@ class CameraModelSpec:
     centre (where the target was seen hanging at rest, before the gripper came near) and stays
     there until a detection within the gate is reported; 0: off (the tracker before).  Ours: a
     berry that the gripper knocks from where it hangs swings back to it once the gripper draws
-    back, and is near rest
-    after about two swings of its peduncle (0.45-0.67 s each for PickDense's 50-110 mm: 1 s), so
-    a track lost for longer is better placed where the berry hangs than where it was last seen.
+    back, and is near rest after about two swings of its peduncle (0.45-0.67 s each for
+    PickDense's 50-110 mm: 1 s), so a track lost for longer is better placed where the berry
+    hangs than where it was last seen.
     Knocked targets are how the tracker loses them: ``python benchmarks/knocked_targets.py``."""
 
     reacquire: float = 0.0
