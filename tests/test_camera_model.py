@@ -137,6 +137,7 @@ def test_no_swaps_under_the_ideal_model():
     assert swaps == 0 and images > 0
 
 
+@pytest.mark.slow
 def test_no_swaps_with_the_neighbours_left_out_of_the_candidates():
     """``camera_neighbour_candidates=False`` (the ablation switch): the scenes where swaps happen
     (``test_identity_swaps_happen_where_neighbours_are_near_and_never_in_pick_isolated``) give none,
@@ -268,6 +269,7 @@ def _reports_with_the_target_in_view(episodes: int, **kwargs) -> tuple[int, int]
     return in_view, own
 
 
+@pytest.mark.slow
 def test_perfect_reidentification_reports_the_target_wherever_the_detector_finds_it():
     """``camera_reidentification="perfect"`` (the ablation switch) reports the target's own
     detection in every image that finds it, outside the gate too; the tracker, in the same scenes,
@@ -280,6 +282,7 @@ def test_perfect_reidentification_reports_the_target_wherever_the_detector_finds
         gym.make("berry_env/PickDense-v0", camera_reidentification="oracle")
 
 
+@pytest.mark.slow
 def test_reacquisition_takes_the_one_detection_in_reach_and_refuses_an_ambiguous_image():
     """``camera_reacquire_mm``: with nothing in the gate, the one detection within reach is reported
     and two or more are refused (``only_within``); in PickIsolated, where the target is alone, it

@@ -81,6 +81,7 @@ def test_randomisation_stays_between_nominal_and_the_realistic_end_and_is_seeded
     env.close()
 
 
+@pytest.mark.slow
 def test_berry_robustness_writes_its_table_json_and_plot(tmp_path):
     out = tmp_path / "suite"
     result = robustness.run(("baseline",), episodes=2, workers=1, out=out, axes=["leaves"], progress=False)
