@@ -22,5 +22,5 @@ camera_forgetting: 0.0        # share of the older detections' weight dropped at
 # paper's) or bottom_view (the container camera's latest detection, Fig. 11(b); obs_mode="cameras")
 stem_d_max: first_look
 # while both camera streams' latest reports are older than this [s] (obs_mode="cameras"; 0 = never),
-# descend at half the search speed until one sees the berry again, as the oracle-cameras teacher does
+# descend at the oracle's back-off speed (0.05 m/s) until one sees the berry again, as oracle-cameras does
 back_off_when_lost_s: 0.0
