@@ -165,6 +165,7 @@ def test_harvest_controller_runs_a_row_end_to_end():
         env.close()
 
 
+@pytest.mark.slow
 def test_eval_with_two_workers_equals_one():
     from agents.evaluation import evaluate
 

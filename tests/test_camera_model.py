@@ -97,6 +97,7 @@ FIXED_GATE = {"camera_gate_growth_mm_s": 0.0}
 """The tracker's gate held at ``camera_gate_mm`` (no coasting growth)."""
 
 
+@pytest.mark.slow
 def test_identity_swaps_happen_where_neighbours_are_near_and_never_in_pick_isolated():
     isolated, _ = _swaps("berry_env/PickIsolated-v0", 12)
     assert isolated == 0

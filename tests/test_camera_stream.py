@@ -167,6 +167,7 @@ def _standard_errors(correlation_time_s, episodes=12, steps=120):
     return runs
 
 
+@pytest.mark.slow
 def test_error_is_correlated_in_time():
     runs = _standard_errors(0.3)
     pairs = np.concatenate([np.stack([r[:-1], r[1:]], axis=1) for r in runs])

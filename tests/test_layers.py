@@ -10,6 +10,7 @@ as one at the top of a file."""
 from __future__ import annotations
 
 import ast
+import functools
 import subprocess
 import sys
 from pathlib import Path
@@ -37,10 +38,20 @@ def _is_private(name: str) -> bool:
     return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
 
 
-def _imports(path: Path):
+def _imports(path: Path) -> tuple:
     """(line, module imported from or imported, names imported from it or None, source text) for
     every import statement of ``path``, wherever it is, relative ones resolved; and for every
-    ``importlib.import_module("...")`` / ``__import__("...")`` of a constant name."""
+    ``importlib.import_module("...")`` / ``__import__("...")`` of a constant name.  Each file is
+    read once per ``ROOT`` (the checks below all walk the same files)."""
+    return _imports_under(ROOT, path)
+
+
+@functools.lru_cache(maxsize=None)
+def _imports_under(root: Path, path: Path) -> tuple:
+    return tuple(_scan_imports(path))
+
+
+def _scan_imports(path: Path):
     source = path.read_text(encoding="utf-8")
     tree = ast.parse(source, str(path))
     module = _module_name(path)

@@ -61,7 +61,9 @@ def test_mcnemar_p_equals_the_exact_sum_for_small_runs():
 
 
 @pytest.mark.parametrize("only_policy, only_reference", [(512, 512), (600, 424), (424, 600), (2500, 2500),
-                                                         (2600, 2400), (2400, 2600), (5000, 0), (1024, 0)])
+                                                         pytest.param(2600, 2400, marks=pytest.mark.slow),
+                                                         pytest.param(2400, 2600, marks=pytest.mark.slow),
+                                                         (5000, 0), (1024, 0)])
 def test_mcnemar_p_is_finite_and_exact_for_thousands_of_discordant_episodes(only_policy, only_reference):
     expected = _mcnemar_exact(only_policy, only_reference)
     p = mcnemar_exact_p(only_policy, only_reference)
