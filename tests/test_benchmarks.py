@@ -213,6 +213,69 @@ def test_every_benchmark_imports_and_answers_help(script, monkeypatch, capsys):
     assert done.value.code == 0 and "usage:" in capsys.readouterr().out
 
 
+def _stem_plan_sources():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import stem_plan_sources
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    return stem_plan_sources
+
+
+def test_stem_plan_sources_agree_with_eq_13_and_the_shape_model():
+    """The paper's plan is Eq. 13's move; the section's other side differs only on the cap; the
+    bottom view's calyx is its shoulder plus the shape model's shoulder depth."""
+    from berry_env.berry.shape import BerryShape
+    from berry_env.gripper.geometry import DEFAULT_GEOMETRY
+    from berry_env.perception.stem_length import stem_offset_z
+
+    sps = _stem_plan_sources()
+    shape = BerryShape(0.030)
+    on_cap = 0.5 * (shape.cal_diameter + shape.shoulder_diameter)  # a section between D_cal and D_max
+    l_sg = 0.015
+    h = sps.calyx_heights(on_cap, l_sg, 0.030, view_shoulder=l_sg - 0.002, widest=None)
+    assert stem_offset_z(0.010, on_cap, l_sg, 0.030) == pytest.approx(0.010 + h["ir_below_shoulder"]
+                                                                     - DEFAULT_GEOMETRY.cut_height, abs=1e-12)
+    # the camera puts the shoulder 2 mm below the section: the section is on the cap's upper side
+    upper = l_sg + 2.0 * shape.shoulder_depth - shape.depth_of_section(on_cap)
+    assert h["ir_nearer_bottom_view"] == pytest.approx(upper) and upper < h["ir_below_shoulder"]
+    assert h["bottom_view"] == pytest.approx(l_sg - 0.002 + shape.shoulder_depth)
+    assert h["mean_of_both"] == pytest.approx(0.5 * (h["bottom_view"] + h["ir_below_shoulder"]))
+    assert h["ir_widest_section_d_max"] == h["ir_below_shoulder"]  # no widest section: the paper's D_max
+    on_cone = 0.9 * shape.cal_diameter  # below D_cal a section has one side only
+    cone = sps.calyx_heights(on_cone, l_sg, 0.030, view_shoulder=l_sg + 0.010, widest=0.028)
+    assert cone["ir_nearer_bottom_view"] == cone["ir_below_shoulder"]
+    assert cone["ir_widest_section_d_max"] == pytest.approx(l_sg + BerryShape(0.028).depth_of_section(on_cone))
+    without_view = sps.calyx_heights(on_cap, l_sg, 0.030, view_shoulder=None, widest=None)
+    assert without_view["bottom_view"] == without_view["ir_nearer_bottom_view"] == without_view["ir_below_shoulder"]
+
+
+@pytest.mark.slow
+def test_stem_plan_sources_records_the_episodes_berry_eval_runs(tmp_path):
+    """On four PickDense bench seeds (the shipped student picks 2,000,001 by its own cut and
+    2,000,003 through the paper's stem move), the paper's plan leaves the stems ``berry eval`` records, and
+    the counts of shippable stems are of the damage-free picks."""
+    from agents.evaluation import evaluate
+
+    text, figures = _run("stem_plan_sources.py", "--episodes", "4", "--seed", "2000000", "--workers", "1",
+                         tmp_path=tmp_path)
+    env = figures["envs"]["berry_env/PickDense-v0"]
+    records = env["records"]
+    assert records and env["damage_free_picks"] == sum(r["damage_free"] for r in records)
+    evaluated = {e["seed"]: e for e in evaluate(figures["policy"], "berry_env/PickDense-v0", 4, seed=2_000_000,
+                                                 env_kwargs={"obs_mode": "cameras"})["episodes_detail"]}
+    assert {r["seed"]: r["stem_move"] for r in records if r["damage_free"]} == {2_000_001: False, 2_000_003: True}
+    for r in records:
+        assert r["stem_length_mm"] == evaluated[r["seed"]]["stem_length_mm"]
+        assert r["stems_mm"]["ir_below_shoulder"] == pytest.approx(r["stem_length_mm"])
+        if r["stem_move"]:
+            assert abs(r["moved_mm"] - r["planned_move_mm"]) < 2.0  # the move went about where it was planned
+        else:
+            assert set(r["stems_mm"].values()) == {r["stem_length_mm"]}
+    assert env["shippable"]["ir_below_shoulder"] == sum(r["damage_free"] and r["stem_in_spec"] for r in records)
+    assert "| PickDense-v0 |" in text and "exact_plan" in text
+
+
 @pytest.mark.slow
 def test_stem_spread_groups_the_controllers_stems(tmp_path):
     # on the ideal camera model, whose episodes the script's recorded figures are of
