@@ -10,7 +10,7 @@ controller works too) runs the episodes on ``obs_mode="cameras"``.  At the step 
 starts the stem move the record holds what the move is planned from: the last IR section estimate
 (D_sec, Eq. 9, at height l_SG over the finger joints, Eq. 11) and the D_max the move takes; the
 container camera's latest detection of the shoulder (its height over the joints and its age); the
-widest IR section estimated since the fingers opened; and, at the cut, how far the gripper moved
+widest valid IR section estimate before the move; and, at the cut, how far the gripper moved
 against the move's plan.
 
 For each source of the calyx's height over the joints the record then gives the stem it would
