@@ -31,9 +31,9 @@ berry's, is the same):
 
 A pick the policy cut itself, without the stem move, keeps its stem under every source.  The
 report gives, for each env, the damage-free picks, how many came through the stem move and, for
-each source, how many of them would have been shippable (``stem_spec_mm``, 5-15 mm).  The default seeds are validation seeds
-(3,000,000+), neither training nor bench seeds.  The records read the simulator only for
-``exact_plan`` and the outcome; no source reads it.
+each source, how many of them would have been shippable (``stem_spec_mm``, 5-15 mm).  The
+default seeds are validation seeds (3,000,000+), neither training nor bench seeds.  Every source
+reads only the observation; the stems and outcomes are the env's ``info``.
 """
 
 from __future__ import annotations

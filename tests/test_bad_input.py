@@ -500,7 +500,8 @@ def _extreme_options():
     return out
 
 
-@pytest.mark.parametrize("env_id", ["berry_env/PickDense-v0", pytest.param(berry_env.HARVEST_ENV_ID, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("env_id", ["berry_env/PickDense-v0",
+                                    pytest.param(berry_env.HARVEST_ENV_ID, marks=pytest.mark.slow)])
 def test_every_limit_value_gives_a_working_episode(env_id, make_env):
     """The limits reject only what cannot work: each key at each end resets and steps."""
     env = make_env(env_id)
