@@ -126,10 +126,22 @@ BOTTOM_VIEW_MAX_AGE_S = 0.5
 camera's 10 Hz frames, in which the search lifts the gripper 15 mm (``search_speed_m_s``)."""
 
 
+def recent_bottom_view(obs: np.ndarray) -> dict | None:
+    """The container camera's report in ``obs`` (``decode_container_camera``) where it holds a
+    detection younger than ``BOTTOM_VIEW_MAX_AGE_S``; None where it holds none, or none of late."""
+    view = decode_container_camera(obs)
+    return None if view["hidden"] >= 1.0 or view["age"] > BOTTOM_VIEW_MAX_AGE_S else view
+
+
+def clip_d_max(diameter) -> float:
+    """[m] a D_max reading ``diameter`` [m] as the controller takes it: clipped to 10-60 mm."""
+    return float(np.clip(diameter, mm(10), mm(60)))
+
+
 def detected_d_max(decoded: dict) -> float:
     """[m] D_max as the controller uses it: the observation's detected shoulder diameter
-    (``decode_observation``'s ``detected_diameter``) clipped to 10-60 mm."""
-    return float(np.clip(decoded["detected_diameter"], mm(10), mm(60)))
+    (``decode_observation``'s ``detected_diameter``), ``clip_d_max``-ed."""
+    return clip_d_max(decoded["detected_diameter"])
 
 
 class PID:
@@ -304,9 +316,9 @@ class PaperController:
                 pid_x, pid_y = self._pids[i]
                 v[0], v[1] = pid_x(ex), pid_y(ey)
                 if math.hypot(ex, ey) < mm(c.threshold_mm):
-                    self._start_stem(st, disp, self._stem_d_max(obs, d_max))
+                    self._start_stem(st, disp, self.stem_d_max(obs, d_max))
             if st.phase == Phase.ALIGN and st.time_in_phase > c.align_timeout_s:
-                self._start_stem(st, disp, self._stem_d_max(obs, d_max))
+                self._start_stem(st, disp, self.stem_d_max(obs, d_max))
         elif st.phase == Phase.STEM:
             dz = st.target_z - disp[2]
             v[2] = float(np.clip(dz * c.z_gain_per_s, -self.action_scale, self.action_scale))
@@ -349,32 +361,36 @@ class PaperController:
     def _bottom_view_aim(self, obs: np.ndarray, aim: np.ndarray) -> np.ndarray:
         """[m] gripper origin minus the container camera's latest detected shoulder centre, where
         it has one younger than ``BOTTOM_VIEW_MAX_AGE_S``; else ``aim``."""
-        view = decode_container_camera(obs)
-        if view["hidden"] >= 1.0 or view["age"] > BOTTOM_VIEW_MAX_AGE_S:
-            return aim
-        return view["displacement"]
+        view = recent_bottom_view(obs)
+        return aim if view is None else view["displacement"]
 
-    def _stem_d_max(self, obs: np.ndarray, d_max: float) -> float:
+    def stem_d_max(self, obs: np.ndarray, d_max: float) -> float:
         """[m] the D_max of the stem move (``stem_d_max``): ``d_max`` (the first look's), or the
-        container camera's latest detection, clipped as ``detected_d_max`` clips, where it has one
-        younger than ``BOTTOM_VIEW_MAX_AGE_S``."""
-        if self.config.stem_d_max != "bottom_view":
-            return d_max
-        view = decode_container_camera(obs)
-        if view["hidden"] >= 1.0 or view["age"] > BOTTOM_VIEW_MAX_AGE_S:  # no detection, or none of late
-            return d_max
-        return float(np.clip(view["diameter"], mm(10), mm(60)))
+        container camera's latest detection in ``obs``, ``clip_d_max``-ed, where it has one younger
+        than ``BOTTOM_VIEW_MAX_AGE_S``."""
+        view = recent_bottom_view(obs) if self.config.stem_d_max == "bottom_view" else None
+        return d_max if view is None else clip_d_max(view["diameter"])
+
+    def stem_plan_section(self, index: int = 0) -> tuple[float, float] | None:
+        """(D_sec [m], l_SG [m]) of the IR section env ``index``'s stem move plans from (Eq. 9, 11):
+        the last valid estimate of its search or alignment; None before there is one."""
+        return self._plan_section(self._states[index]) if index < len(self._states) else None
+
+    def _plan_section(self, st: _EnvState) -> tuple[float, float] | None:
+        if st.last_section is None:
+            return None
+        est, mdp1, theta = st.last_section
+        return float(est.diameter), float(section_height(mdp1, theta, self.geometry))
 
     def _start_stem(self, st: _EnvState, disp: np.ndarray, d_max: float) -> None:
         """Eq. 11-13: the z move that leaves ``stem_length_mm`` of stem."""
-        c = self.config
-        if st.last_section is None:
+        section = self._plan_section(st)
+        if section is None:
             st.target_z = disp[2]
         else:
-            est, mdp1, theta = st.last_section
-            l_sg = section_height(mdp1, theta, self.geometry)
+            d_sec, l_sg = section
             # D_max is the camera's detection (the paper: from the camera or an IR scan)
-            st.target_z = disp[2] + stem_offset_z(mm(c.stem_length_mm), est.diameter, l_sg, d_max, self.geometry)
+            st.target_z = disp[2] + stem_offset_z(mm(self.config.stem_length_mm), d_sec, l_sg, d_max, self.geometry)
         self._enter(st, Phase.STEM)
 
     def _enter(self, st: _EnvState, phase: Phase) -> None:

@@ -50,11 +50,11 @@ import numpy as np
 import berry_env  # noqa: F401  (registers the ids)
 from agents.evaluation import split_seeds
 from agents.inference.registry import make_policy
-from baselines.paper_controller import BOTTOM_VIEW_MAX_AGE_S, Phase, detected_d_max
+from baselines.paper_controller import Phase, clip_d_max, detected_d_max, recent_bottom_view
 from berry_env.berry.shape import BerryShape
 from berry_env.observation import decode_container_camera, decode_observation
-from berry_env.perception.stem_length import section_height, stem_offset_z
-from berry_env.units import mm
+from berry_env.perception.stem_length import stem_offset_z
+from berry_env.units import mm, to_mm
 
 VALIDATION_SEED = 3_000_000
 """The first validation seed (neither training, held-out evaluation nor bench seeds)."""
@@ -68,15 +68,6 @@ SOURCES = ("ir_below_shoulder", "ir_nearer_bottom_view", "bottom_view", "mean_of
 def _controller(policy):
     """The ``PaperController`` that ends ``policy``'s episodes (the policy itself, or a hand-over's)."""
     return getattr(policy, "controller", policy)
-
-
-def _stem_d_max(ctl, obs: np.ndarray) -> float:
-    """[m] the D_max the controller's stem move takes from ``obs`` (its ``stem_d_max`` setting)."""
-    d_max = detected_d_max(decode_observation(obs, ctl.ir_spec, ctl.geometry))
-    view = decode_container_camera(obs)
-    if ctl.config.stem_d_max == "bottom_view" and view["hidden"] < 1.0 and view["age"] <= BOTTOM_VIEW_MAX_AGE_S:
-        return float(np.clip(view["diameter"], mm(10), mm(60)))
-    return d_max
 
 
 def calyx_heights(d_sec: float, l_sg: float, d_max: float, view_shoulder: float | None,
@@ -99,8 +90,7 @@ def calyx_heights(d_sec: float, l_sg: float, d_max: float, view_shoulder: float 
         out["ir_nearer_bottom_view"] = l_sg + (above if nearer_above else below)
         out["bottom_view"] = view_shoulder + shape.shoulder_depth
     out["mean_of_both"] = 0.5 * (out["ir_below_shoulder"] + out["bottom_view"])
-    out["ir_widest_section_d_max"] = (l_sg + BerryShape(float(np.clip(widest, mm(10), mm(60)))).depth_of_section(d_sec)
-                                      if widest else paper)
+    out["ir_widest_section_d_max"] = l_sg + BerryShape(clip_d_max(widest)).depth_of_section(d_sec) if widest else paper
     return out
 
 
@@ -112,33 +102,27 @@ def _episode(env, policy, seed: int) -> dict | None:
         policy.reset(0)
     if hasattr(policy, "seed"):
         policy.seed(seed)
-    last = plan = None
-    widest = None
-    moved = None
+    plan = widest = moved = None  # [m] and [m] below; mm only in the record
     while True:
         obs = np.asarray(obs, dtype=np.float64)
-        est, dist, theta = ctl.sense(obs)
-        disp_z = float(decode_observation(obs, ctl.ir_spec, ctl.geometry)["displacement"][2])
+        decoded = decode_observation(obs, ctl.ir_spec, ctl.geometry)
+        disp_z = float(decoded["displacement"][2])
+        est, _, _ = ctl.sense(obs)
         if est.valid and plan is None:
             widest = max(widest or 0.0, float(est.diameter))
         before = ctl.phase(0)
         action, _ = policy.predict(obs, deterministic=True)
-        after = ctl.phase(0)
-        if after in (Phase.ALIGN, Phase.STEM) and before != Phase.STEM and est.valid:
-            last = (float(est.diameter), float(section_height(float(dist[0]), theta, ctl.geometry)))
-        if after == Phase.STEM and before != Phase.STEM and plan is None and last is not None:
-            d_sec, l_sg = last
-            d_max = _stem_d_max(ctl, obs)
-            view = decode_container_camera(obs)
-            fresh = view["hidden"] < 1.0 and view["age"] <= BOTTOM_VIEW_MAX_AGE_S
-            plan = {"d_sec_mm": d_sec * 1e3, "l_sg_mm": l_sg * 1e3, "d_max_mm": d_max * 1e3,
-                    "view_age_s": float(view["age"]), "widest_section_mm": (widest or 0.0) * 1e3,
-                    "view_shoulder_mm": -float(view["displacement"][2]) * 1e3 if fresh else None,
-                    "planned_move_mm": stem_offset_z(mm(ctl.config.stem_length_mm), d_sec, l_sg, d_max,
-                                                     ctl.geometry) * 1e3,
-                    "start_z": disp_z}
+        section = ctl.stem_plan_section(0)
+        if ctl.phase(0) == Phase.STEM and before != Phase.STEM and plan is None and section is not None:
+            d_sec, l_sg = section
+            d_max = ctl.stem_d_max(obs, detected_d_max(decoded))
+            view = recent_bottom_view(obs)
+            plan = {"d_sec": d_sec, "l_sg": l_sg, "d_max": d_max, "widest": widest, "start_z": disp_z,
+                    "view_age_s": float(decode_container_camera(obs)["age"]),
+                    "view_shoulder": None if view is None else -float(view["displacement"][2]),
+                    "move": stem_offset_z(mm(ctl.config.stem_length_mm), d_sec, l_sg, d_max, ctl.geometry)}
         if action[4] > 0.5 and plan is not None and moved is None:
-            moved = (disp_z - plan["start_z"]) * 1e3
+            moved = disp_z - plan["start_z"]
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
@@ -149,14 +133,15 @@ def _episode(env, policy, seed: int) -> dict | None:
               "stem_in_spec": bool(info["stem_in_spec"]), "stem_move": plan is not None}
     if plan is None:  # the policy cut without the stem move: every source leaves its stem
         return {**record, "stems_mm": {k: stem for k in SOURCES}}
-    heights = calyx_heights(plan["d_sec_mm"] / 1e3, plan["l_sg_mm"] / 1e3, plan["d_max_mm"] / 1e3,
-                            None if plan["view_shoulder_mm"] is None else plan["view_shoulder_mm"] / 1e3,
-                            plan["widest_section_mm"] / 1e3 or None)
-    stems = {k: stem + (h - heights["ir_below_shoulder"]) * 1e3 for k, h in heights.items()}
-    moved = moved if moved is not None else plan["planned_move_mm"]
-    stems["exact_plan"] = ctl.config.stem_length_mm + (moved - plan["planned_move_mm"])
-    plan.pop("start_z")
-    return {**record, "moved_mm": moved, **plan, "stems_mm": stems}
+    heights = calyx_heights(plan["d_sec"], plan["l_sg"], plan["d_max"], plan["view_shoulder"], plan["widest"])
+    stems = {k: stem + to_mm(h - heights["ir_below_shoulder"]) for k, h in heights.items()}
+    moved = plan["move"] if moved is None else moved
+    stems["exact_plan"] = ctl.config.stem_length_mm + to_mm(moved - plan["move"])
+    return {**record, "moved_mm": to_mm(moved), "d_sec_mm": to_mm(plan["d_sec"]), "l_sg_mm": to_mm(plan["l_sg"]),
+            "d_max_mm": to_mm(plan["d_max"]), "view_age_s": plan["view_age_s"],
+            "widest_section_mm": to_mm(plan["widest"] or 0.0),
+            "view_shoulder_mm": None if plan["view_shoulder"] is None else to_mm(plan["view_shoulder"]),
+            "planned_move_mm": to_mm(plan["move"]), "stems_mm": stems}
 
 
 def _run(job: tuple) -> list[dict]:

@@ -1,6 +1,7 @@
 """The speed benchmarks run end to end (tiny runs: the figures themselves come from full runs,
 see benchmarks/README.md) and print every table they promise."""
 
+import importlib
 import json
 import subprocess
 import sys
@@ -9,6 +10,15 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _benchmark(name: str):
+    """The module of ``benchmarks/NAME.py``, imported as a script run from that folder would."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
 
 
 def _run(script: str, *args: str, tmp_path: Path) -> tuple[str, dict]:
@@ -166,11 +176,7 @@ def test_student_failures_plays_the_students_episodes_and_lets_the_teacher_take_
 
 
 def test_oracle_failures_classify_puts_a_record_in_one_class():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        from oracle_failures import classify
-    finally:
-        sys.path.pop(0)
+    classify = _benchmark("oracle_failures").classify
     base = {"damage_free_success": False, "wrong": False, "damaged": False, "picked": 0}
     assert classify({**base, "damage_free_success": True}, [1, 0, 1]) is None
     assert classify({**base, "wrong": True, "damaged": True, "picked": 1}, [1, 0, 1]) == "took a neighbour"
@@ -213,15 +219,6 @@ def test_every_benchmark_imports_and_answers_help(script, monkeypatch, capsys):
     assert done.value.code == 0 and "usage:" in capsys.readouterr().out
 
 
-def _stem_plan_sources():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import stem_plan_sources
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return stem_plan_sources
-
-
 def test_stem_plan_sources_agree_with_eq_13_and_the_shape_model():
     """The paper's plan is Eq. 13's move; the section's other side differs only on the cap; the
     bottom view's calyx is its shoulder plus the shape model's shoulder depth."""
@@ -229,7 +226,7 @@ def test_stem_plan_sources_agree_with_eq_13_and_the_shape_model():
     from berry_env.gripper.geometry import DEFAULT_GEOMETRY
     from berry_env.perception.stem_length import stem_offset_z
 
-    sps = _stem_plan_sources()
+    sps = _benchmark("stem_plan_sources")
     shape = BerryShape(0.030)
     on_cap = 0.5 * (shape.cal_diameter + shape.shoulder_diameter)  # a section between D_cal and D_max
     l_sg = 0.015
@@ -292,11 +289,7 @@ def test_stem_spread_groups_the_controllers_stems(tmp_path):
 
 @pytest.mark.slow
 def test_camera_ablation_runs_every_part_off_and_pairs_it_with_the_realistic_model(tmp_path):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        from camera_ablation import ABLATIONS
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    ABLATIONS = _benchmark("camera_ablation").ABLATIONS
     from agents.evaluation import evaluate
 
     text, figures = _run("camera_ablation.py", "--policy", "baseline-cameras", "--env", "berry_env/PickCluster-v0",
@@ -332,8 +325,7 @@ def test_track_loss_counts_the_streams_reports_for_each_setting(tmp_path):
 
 @pytest.mark.slow
 def test_track_loss_tracker_rows_pair_each_tracker_with_the_default(tmp_path):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    from track_loss import TRACKER_SETTINGS
+    TRACKER_SETTINGS = _benchmark("track_loss").TRACKER_SETTINGS
 
     text, figures = _run("track_loss.py", "--tracker", "--episodes", "2", tmp_path=tmp_path)
     rows = figures["rows"]

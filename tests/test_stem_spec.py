@@ -105,10 +105,10 @@ def test_the_bottom_view_stem_move_takes_the_container_cameras_d_max():
     obs = np.zeros(CONTAINER_CAMERA.stop)
     obs[CONTAINER_CAMERA["container_diameter"]] = 0.030 / DIAMETER_SCALE
     obs[CONTAINER_CAMERA["container_hidden"]] = 0.1
-    assert ctl._stem_d_max(obs, 0.020) == pytest.approx(0.030)
+    assert ctl.stem_d_max(obs, 0.020) == pytest.approx(0.030)
     obs[CONTAINER_CAMERA["container_hidden"]] = 1.0  # no detection yet
-    assert ctl._stem_d_max(obs, 0.020) == 0.020
-    assert PaperController(ControllerConfig.load())._stem_d_max(obs, 0.020) == 0.020
+    assert ctl.stem_d_max(obs, 0.020) == 0.020
+    assert PaperController(ControllerConfig.load()).stem_d_max(obs, 0.020) == 0.020
     with pytest.raises(ValueError, match="stem_d_max must be one of"):
         ControllerConfig.load(stem_d_max="above")
 
