@@ -2,9 +2,12 @@
 at those moments picks more: the headroom that a policy correcting the oracle could find.
 
     python benchmarks/oracle_failures.py [--env ID] [--episodes 300] [--seed 3000000] [--workers 2]
-                                         [--variants NAME ...] [--json out.json]
+                                         [--oracle truth|cameras] [--variants NAME ...] [--json out.json]
 
-The oracle (``baselines.oracle.OraclePolicy``, its defaults) runs the episodes, and every episode
+The oracle (``baselines.oracle.OraclePolicy``; ``--oracle truth``, the default: its defaults on
+``obs_mode="privileged"``; ``--oracle cameras``: the camera student's teacher, ``oracle-cameras``'s
+options ``CAMERAS_ORACLE_OPTIONS`` on ``obs_mode="cameras"``, aimed where the two cameras put the
+target and backing off while both streams are lost) runs the episodes, and every episode
 it does not pick without damage is put in one class (``MISS_CLASSES``), from the episode's record
 and the oracle's flags when it ended:
 
@@ -25,6 +28,11 @@ and is compared with the oracle episode by episode (an exact paired test): a var
 more than the oracle shows that the class it aims at is not fixed by that change.  The variants
 are diagnostics, not policies: the oracle stays as it is.  The default seeds are validation seeds
 (3,000,000+), neither training nor bench seeds.
+
+With ``--oracle cameras`` the same oracle aimed by the true target (``TRUTH_AIMED_OPTIONS``, the
+teacher's tolerances without its camera aim and its back-off when lost) also runs the episodes, on
+the same env, and each class of the teacher's misses says how many of its episodes that oracle
+picks: the misses the cameras' reports cause.
 """
 
 from __future__ import annotations
@@ -40,6 +48,7 @@ import numpy as np
 
 import berry_env  # noqa: F401  (registers the ids)
 from agents.evaluation import format_paired, paired_comparison, run_episode, split_seeds
+from agents.inference.scripted import CAMERAS_ORACLE_OPTIONS
 from baselines.oracle import DEFAULT_MARGIN, OraclePolicy
 from berry_env.units import mm
 
@@ -59,6 +68,20 @@ oracle's 3 mm; the variant is a diagnostic, not tuned)."""
 WIDER_MARGIN = DEFAULT_MARGIN + mm(2.0)
 """[m] the ``wider-after-backoff`` variant's opening margin after its first back-off (ours: the
 next margin of the oracle's own margin sweep, ``baselines.oracle.DEFAULT_MARGIN``)."""
+
+
+ORACLES = {"truth": ("privileged", {}), "cameras": ("cameras", CAMERAS_ORACLE_OPTIONS)}
+"""``--oracle``'s values: each oracle's ``obs_mode`` and options."""
+
+TRUTH_AIMED_OPTIONS = {k: v for k, v in CAMERAS_ORACLE_OPTIONS.items() if k in ("hold_tolerance", "cut_tolerance")}
+"""The options of the camera teacher's twin aimed by the true target (``--oracle cameras``)."""
+
+RETRY_BACKOFFS = 3
+"""[-] the ``retry-after-backoffs`` variant's back-offs before it starts over (ours: a target that
+rode up on the gripper three times is taken as wedged, not as passing; chosen of 2 and 3 on the
+camera teacher's validation seeds 3,000,000-099, before the variant's run on seeds 3,000,300-599 in
+docs/experiments.md, "Where the teacher aimed by the cameras misses", where it picks 252 of 300
+against the teacher's 245, p = 0.092; a diagnostic, not tuned further)."""
 
 
 class RecordingOracle(OraclePolicy):
@@ -121,8 +144,53 @@ class WiderAfterBackoff(RecordingOracle):
         return super().predict(observation, state, episode_start, deterministic)
 
 
+class RetryAfterBackoffs(RecordingOracle):
+    """Aimed at the back-off classes: on its ``RETRY_BACKOFFS``-th back-off since the last start, close
+    the fingers and go back to the stop below the target, a fresh approach (the oracle keeps backing
+    off and rising again)."""
+
+    def reset(self, index: int = 0) -> None:
+        super().reset(index)
+        self.since_start = 0
+
+    def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
+        before = self.backoffs
+        action, state = super().predict(observation, state, episode_start, deterministic)
+        if self.backoffs > before:
+            self.since_start += 1
+            if self.since_start >= RETRY_BACKOFFS:
+                self.since_start = 0
+                self._opened = self._backing = False
+                action[3] = action[4] = -1.0  # close, no cut
+        return action, state
+
+
+class IRCentredRise(RecordingOracle):
+    """Aimed at the back-off classes under camera aim: with the fingers open and rising (not closing,
+    not backing off), move sideways onto the section the IR sensors locate (Eq. 5-9; the paper's
+    alignment, Eq. 10, centres on it) wherever they give a valid one, instead of onto the aim; the
+    height still comes from the aim."""
+
+    def __init__(self, env, **options) -> None:
+        from agents.inference.scripted import baseline_policy
+
+        super().__init__(env, **options)
+        self._ir = baseline_policy(env)  # the paper's controller, for its IR section estimate
+
+    def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
+        action, state = super().predict(observation, state, episode_start, deterministic)
+        lost = self.back_off_when_lost and self._streams_lost()
+        if self._opened and not (self._closing or self._backing or lost):
+            est, _, _ = self._ir.sense(np.asarray(observation, dtype=np.float64))
+            if est.valid:
+                rise = self.cut_aim()[2] - self.env.unwrapped.world.mount_position()[2]
+                action[:3] = self._velocity_command(np.array([est.offset_x, est.offset_y, rise]))
+        return action, state
+
+
 VARIANTS = {"late-opening": LateOpening, "recentre-while-backing": RecentreWhileBacking,
-            "wider-after-backoff": WiderAfterBackoff}
+            "wider-after-backoff": WiderAfterBackoff, "retry-after-backoffs": RetryAfterBackoffs,
+            "ir-centred-rise": IRCentredRise}
 """The scripted variants of the oracle, by name."""
 
 
@@ -146,12 +214,16 @@ def classify(record: dict, flags: np.ndarray) -> str | None:
 
 
 def _run(job: tuple) -> list[dict]:
-    """The episodes ``seeds`` of one policy (``name``: "oracle" or a ``VARIANTS`` key), each record
-    with its miss class and back-off count."""
-    env_id, seeds, name = job
-    env = gym.make(env_id, obs_mode="privileged")
+    """The episodes ``seeds`` of one policy (``name``: "oracle", "truth-aimed" or a ``VARIANTS`` key)
+    of the oracle ``oracle`` (an ``ORACLES`` key), each record with its miss class and back-off count."""
+    env_id, seeds, name, oracle = job
+    obs_mode, options = ORACLES[oracle]
+    env = gym.make(env_id, obs_mode=obs_mode)
     try:
-        policy = (RecordingOracle if name == "oracle" else VARIANTS[name])(env)
+        if name == "truth-aimed":
+            policy = RecordingOracle(env, **TRUTH_AIMED_OPTIONS)
+        else:
+            policy = (RecordingOracle if name == "oracle" else VARIANTS[name])(env, **options)
         out = []
         for s in seeds:
             rec = run_episode(env, policy, s)
@@ -169,6 +241,7 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--seed", type=int, default=VALIDATION_SEED)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--oracle", default="truth", choices=sorted(ORACLES))
     parser.add_argument("--variants", nargs="*", default=list(VARIANTS), help=f"of {sorted(VARIANTS)}")
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
@@ -180,30 +253,40 @@ def main(argv=None) -> int:
     if args.workers < 1:
         raise SystemExit(f"--workers must be at least 1, got {args.workers}")
     seeds = list(range(args.seed, args.seed + args.episodes))
-    names = ["oracle", *args.variants]
+    names = ["oracle", *(["truth-aimed"] if args.oracle == "cameras" else []), *args.variants]
     chunks = split_seeds(seeds, args.workers)
     t0 = time.time()
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
     with ctx.Pool(args.workers) as pool:
-        parts = pool.map(_run, [(args.env, c, n) for n in names for c in chunks])
+        parts = pool.map(_run, [(args.env, c, n, args.oracle) for n in names for c in chunks])
     records = {n: [r for part in parts[i * len(chunks):(i + 1) * len(chunks)] for r in part]
                for i, n in enumerate(names)}
     oracle = records["oracle"]
-    print(f"`python benchmarks/oracle_failures.py --env {args.env} --episodes {args.episodes} --seed {args.seed}`: "
-          f"{time.time() - t0:.0f} s\n")
+    truth = {r["seed"]: r["damage_free_success"] for r in records.get("truth-aimed", [])}
+    print(f"`python benchmarks/oracle_failures.py --env {args.env} --episodes {args.episodes} --seed {args.seed} "
+          f"--oracle {args.oracle}`: {time.time() - t0:.0f} s\n")
     picks = sum(r["damage_free_success"] for r in oracle)
     backing = [r for r in oracle if r["backoffs"]]
     backing_picks = sum(r["damage_free_success"] for r in backing)
     print(f"The oracle picks {picks} of {len(oracle)} without damage. It backs off at least once in "
-          f"{len(backing)} episodes and picks {backing_picks} of them. Its misses:\n")
-    print("| miss | episodes | back-offs started, median |")
-    print("|---|---:|---:|")
+          f"{len(backing)} episodes and picks {backing_picks} of them.", end="")
+    if truth:
+        truth_picks = sum(truth.values())
+        print(f" Aimed by the truth on the same episodes it picks {truth_picks}.", end="")
+    print(" Its misses:\n")
+    print("| miss | episodes | back-offs started, median |" + (" aimed by the truth, picked |" if truth else ""))
+    print("|---|---:|---:|" + ("---:|" if truth else ""))
     classes = []
     for m in MISS_CLASSES:
         eps = [r for r in oracle if r["miss"] == m]
         med = float(np.median([r["backoffs"] for r in eps])) if eps else None
-        classes.append({"miss": m, "episodes": len(eps), "median_backoffs": med})
-        print(f"| {m} | {len(eps)} | {'-' if med is None else f'{med:g}'} |")
+        row = {"miss": m, "episodes": len(eps), "median_backoffs": med}
+        line = f"| {m} | {len(eps)} | {'-' if med is None else f'{med:g}'} |"
+        if truth:
+            row["truth_aimed_picked"] = sum(truth[r["seed"]] for r in eps)
+            line += f" {row['truth_aimed_picked']} |"
+        classes.append(row)
+        print(line)
     print("\n| variant | damage-free | vs the oracle, paired | misses left by class |")
     print("|---|---:|---:|---|")
     variants = []
@@ -217,7 +300,8 @@ def main(argv=None) -> int:
         print(f"| {n} | {k}/{len(recs)} = {k / len(recs):.1%} | {format_paired(c)} | {shown or '-'} |")
     if args.json:
         Path(args.json).write_text(json.dumps({
-            "env_id": args.env, "seed": args.seed, "episodes": args.episodes, "oracle_damage_free": picks,
+            "env_id": args.env, "seed": args.seed, "episodes": args.episodes, "oracle": args.oracle,
+            "oracle_damage_free": picks, "truth_aimed_damage_free": sum(truth.values()) if truth else None,
             "episodes_backing_off": len(backing), "backing_off_damage_free": backing_picks,
             "misses": classes, "variants": variants,
             "oracle_records": [{k: r[k] for k in ("seed", "damage_free_success", "miss", "backoffs", "episode_hash")}

@@ -96,14 +96,18 @@ def test_outcome_noise_runs_the_oracle_as_the_base(tmp_path):
 
 
 @pytest.mark.slow
-def test_oracle_failures_classifies_the_oracles_misses_and_pairs_its_variants(tmp_path):
+def test_oracle_failures_classifies_the_camera_teachers_misses_and_pairs_its_variants(tmp_path):
+    """``--oracle cameras``: the camera student's teacher, its twin aimed by the true target, and one
+    variant, on four validation episodes; the recording teacher plays the registered
+    ``oracle-cameras``'s episodes to the bit."""
     import gymnasium as gym
 
     from agents.evaluation import run_episode
     from agents.inference.registry import make_policy
 
-    text, figures = _run("oracle_failures.py", "--episodes", "4", "--variants", "late-opening", "--workers", "2",
-                         tmp_path=tmp_path)
+    text, figures = _run("oracle_failures.py", "--episodes", "4", "--oracle", "cameras", "--variants",
+                         "late-opening", "--workers", "2", tmp_path=tmp_path)
+    assert figures["oracle"] == "cameras"
     oracle = figures["oracle_records"]
     assert [r["seed"] for r in oracle] == [3_000_000 + k for k in range(4)]
     picks = sum(r["damage_free_success"] for r in oracle)
@@ -114,18 +118,34 @@ def test_oracle_failures_classifies_the_oracles_misses_and_pairs_its_variants(tm
     backing = [r for r in oracle if r["backoffs"]]
     assert figures["episodes_backing_off"] == len(backing)
     assert figures["backing_off_damage_free"] == sum(r["damage_free_success"] for r in backing)
+    # the truth-aimed twin picks a class's episodes at most as often as they occur
+    assert 0 <= figures["truth_aimed_damage_free"] <= 4
+    assert all(0 <= c["truth_aimed_picked"] <= c["episodes"] for c in figures["misses"])
     (late,) = figures["variants"]
     c = late["vs_oracle"]
     assert late["variant"] == "late-opening" and c["only_policy"] - c["only_reference"] == late["damage_free"] - picks
     assert sum(late["misses"].values()) == 4 - late["damage_free"]
-    # the recording oracle is the registered oracle, episode for episode
-    env = gym.make("berry_env/PickDense-v0", obs_mode="privileged")
+    env = gym.make("berry_env/PickDense-v0", obs_mode="cameras")
     try:
-        plain = run_episode(env, make_policy("oracle", env), 3_000_000)
+        plain = run_episode(env, make_policy("oracle-cameras", env), 3_000_000)
     finally:
         env.close()
     assert plain["episode_hash"] == oracle[0]["episode_hash"]
-    assert "| miss | episodes | back-offs started, median |" in text and "| late-opening |" in text
+    assert "| miss | episodes | back-offs started, median | aimed by the truth, picked |" in text
+    assert "| late-opening |" in text and "--oracle cameras" in text
+
+
+def test_oracle_failures_truth_oracle_is_the_registered_oracle():
+    """``--oracle truth`` is ``oracle`` on privileged state with its defaults; ``--oracle cameras`` is
+    ``oracle-cameras``'s options on the cameras, and its truth-aimed twin keeps only the teacher's
+    tolerances."""
+    from agents.inference.scripted import CAMERAS_ORACLE_OPTIONS
+
+    module = _benchmark("oracle_failures")
+    assert module.ORACLES == {"truth": ("privileged", {}), "cameras": ("cameras", CAMERAS_ORACLE_OPTIONS)}
+    assert module.TRUTH_AIMED_OPTIONS == {"hold_tolerance": CAMERAS_ORACLE_OPTIONS["hold_tolerance"],
+                                          "cut_tolerance": CAMERAS_ORACLE_OPTIONS["cut_tolerance"]}
+    assert set(module.VARIANTS) >= {"retry-after-backoffs", "ir-centred-rise"}
 
 
 @pytest.mark.slow
