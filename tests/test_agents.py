@@ -596,7 +596,7 @@ def test_make_policy_rejects_unknown():
 @pytest.mark.slow
 @pytest.mark.parametrize("folder, name, picks", [("tests/data/policies", "ppo_dense_residual", 4),
                                                  ("tests/data/policies", "tqc_dense_residual", 5),
-                                                 ("agents/policies", "student_dense_cameras", 7)])
+                                                 ("agents/policies", "student_dense_cameras", 6)])
 def test_dense_policy_on_fixed_seeds(folder, name, picks):
     """A PickDense policy (shipped, or one of the residual test policies), on 10 fixed held-out
     seeds (2,100,000+), on the observation its config names, picks exactly ``picks`` without

@@ -269,13 +269,16 @@ def test_stem_plan_sources_agree_with_eq_13_and_the_shape_model():
 
 @pytest.mark.slow
 def test_stem_plan_sources_records_the_episodes_berry_eval_runs(tmp_path):
-    """On four PickDense bench seeds (the shipped student picks 2,000,001 by its own cut and
-    2,000,003 through the paper's stem move), the paper's plan leaves the stems ``berry eval`` records, and
-    the counts of shippable stems are of the damage-free picks."""
+    """On four PickDense bench seeds (the student of ``agents/policies/starts/`` trained for the
+    realistic model picks 2,000,001 by its own cut and 2,000,003 through the paper's stem move), the
+    paper's plan leaves the stems ``berry eval`` records, and the counts of shippable stems are of the
+    damage-free picks."""
     from agents.evaluation import evaluate
 
-    text, figures = _run("stem_plan_sources.py", "--episodes", "4", "--seed", "2000000", "--workers", "1",
-                         tmp_path=tmp_path)
+    student = "agents/policies/starts/student_dense_cameras_realistic_suite.zip"
+    text, figures = _run("stem_plan_sources.py", "--policy", student, "--episodes", "4", "--seed", "2000000",
+                         "--workers", "1", tmp_path=tmp_path)
+    assert figures["policy"] == student
     env = figures["envs"]["berry_env/PickDense-v0"]
     records = env["records"]
     assert records and env["damage_free_picks"] == sum(r["damage_free"] for r in records)

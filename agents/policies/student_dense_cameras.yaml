@@ -6,12 +6,13 @@ close_margin: 0.0
 close_margin_steps: all
 closing_head: false
 cut_weight: 10
+dataset: null
 env_id: berry_env/PickDense-v0
 env_kwargs:
   obs_mode: cameras
 episodes_per_round: 200
 epochs: 50
-eval_episodes: 50
+eval_episodes: 200
 eval_seed: 900000
 eval_workers: 2
 fit_student: true
@@ -21,17 +22,18 @@ learning_rate: 0.001
 net_arch:
 - 256
 - 256
-out_dir: runs/dagger_realistic_suite
+out_dir: runs/dagger_realistic_recovery_heldout_200
 randomise: suite
 residual: false
-rounds: 8
-seed: 11000
+rounds: 6
+seed: 12000
 standardise: true
-student_init: agents/policies/starts/student_dense_cameras_ideal.zip
+student_init: agents/policies/starts/student_dense_cameras_realistic_suite.zip
 student_of: oracle
 teacher: oracle
 teacher_noise: 0.0
 teacher_options:
+  back_off_when_lost: 0.5
   cut_tolerance: 0.004
   hold_tolerance: 0.01
   target_from: cameras

@@ -1,9 +1,10 @@
 # The camera student for the realistic camera model with its lost-track reset
 # (camera_track_reset_s): DAgger from the oracle aimed by the two cameras that backs off while
 # both streams have lost the target (back_off_when_lost), starting from the student of
-# dagger_realistic_suite.yaml (the shipped agents/policies/student_dense_cameras.zip), every
-# training episode's sensing and plant drawn between nominal and the perturbation suite's
-# realistic ends (agents.evaluation.perturbations; the held-out evaluation stays nominal).
+# dagger_realistic_suite.yaml (agents/policies/starts/student_dense_cameras_realistic_suite.zip,
+# shipped as student_dense_cameras until a run of this recipe replaced it), every training
+# episode's sensing and plant drawn between nominal and the perturbation suite's realistic ends
+# (agents.evaluation.perturbations; the held-out evaluation stays nominal).
 #   berry distill --config configs/distill/dagger_realistic_recovery.yaml   # runs/dagger_realistic_recovery/
 env_id: berry_env/PickDense-v0
 env_kwargs:
@@ -14,7 +15,7 @@ teacher_options:
   cut_tolerance: 0.004
   target_from: cameras
   back_off_when_lost: 0.5
-student_init: agents/policies/student_dense_cameras.zip
+student_init: agents/policies/starts/student_dense_cameras_realistic_suite.zip
 history: 8
 net_arch: [256, 256]
 standardise: true

@@ -28,7 +28,7 @@ residual: false
 rounds: 8
 seed: 12000
 standardise: true
-student_init: agents/policies/student_dense_cameras.zip
+student_init: agents/policies/starts/student_dense_cameras_realistic_suite.zip
 student_of: oracle
 teacher: oracle
 teacher_noise: 0.0
